@@ -1,0 +1,28 @@
+# Set-up and entry points. Every target creates the virtual environment and installs what is missing.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test bench clean-venv
+
+$(STAMP): pyproject.toml
+	@if [ "$$(id -u)" = 0 ] && ! ldconfig -p | grep -q libusb-1.0; then \
+	  apt-get update -q && apt-get install -y -q libusb-1.0-0; fi
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -e '.[test,bench]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/auvpost demo sample_data/manifold --out out/sample
+
+test: $(STAMP)
+	$(BIN)/python -m pytest
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_ingest.py
+	$(BIN)/python benchmarks/bench_map.py
+
+clean-venv:
+	rm -rf $(VENV)

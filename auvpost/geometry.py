@@ -1,0 +1,70 @@
+"""Rigid-body helpers shared by every subpackage. Quaternions are (x, y, z, w), as ROS and SciPy write them."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+# ENU ← NED swaps x/y and flips z; FLU ← FRD flips y and z. Both are their own inverse.
+R_ENU_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+R_FLU_FRD = np.diag([1.0, -1.0, -1.0])
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """(…, 4) quaternions → (…, 3, 3) rotation matrices."""
+    q = np.asarray(q, dtype=float)
+    return Rotation.from_quat(q.reshape(-1, 4)).as_matrix().reshape(q.shape[:-1] + (3, 3))
+
+
+def matrix_to_quat(m: np.ndarray) -> np.ndarray:
+    """(…, 3, 3) rotation matrices → (…, 4) quaternions with w ≥ 0."""
+    m = np.asarray(m, dtype=float)
+    q = Rotation.from_matrix(m.reshape(-1, 3, 3)).as_quat()
+    q[q[:, 3] < 0] *= -1
+    return q.reshape(m.shape[:-2] + (4,))
+
+
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product a ⊗ b of (…, 4) quaternions (rotation b first, then a)."""
+    ax, ay, az, aw = np.moveaxis(np.asarray(a, float), -1, 0)
+    bx, by, bz, bw = np.moveaxis(np.asarray(b, float), -1, 0)
+    return np.stack(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ],
+        axis=-1,
+    )
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Spherical interpolation between (N, 4) quaternions at fractions u (N,), shortest arc."""
+    q0 = np.asarray(q0, float)
+    q1 = np.asarray(q1, float).copy()
+    u = np.asarray(u, float)[:, None]
+    dot = np.sum(q0 * q1, axis=1)
+    q1[dot < 0] *= -1
+    dot = np.clip(np.abs(dot), -1.0, 1.0)[:, None]
+    theta = np.arccos(dot)
+    sin_theta = np.sin(theta)
+    small = sin_theta[:, 0] < 1e-9
+    w0 = np.where(small[:, None], 1.0 - u, np.sin((1.0 - u) * theta) / np.where(small[:, None], 1.0, sin_theta))
+    w1 = np.where(small[:, None], u, np.sin(u * theta) / np.where(small[:, None], 1.0, sin_theta))
+    out = w0 * q0 + w1 * q1
+    return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
+def yaw_of(q: np.ndarray) -> np.ndarray:
+    """Heading (rad, ENU: counter-clockwise from east) of (…, 4) body → world quaternions."""
+    m = quat_to_matrix(q)
+    return np.arctan2(m[..., 1, 0], m[..., 0, 0])
+
+
+def transform_matrix(translation: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """4 × 4 homogeneous matrix of a translation and a (x, y, z, w) rotation."""
+    out = np.eye(4)
+    out[:3, :3] = quat_to_matrix(rotation)
+    out[:3, 3] = translation
+    return out

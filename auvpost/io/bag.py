@@ -1,0 +1,287 @@
+"""One streaming reader over rosbags' AnyReader for ROS 1 .bag, ROS 2 .db3 / folders and .mcap dive logs."""
+
+from __future__ import annotations
+
+import logging
+import re
+from collections import deque
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rosbags.highlevel import AnyReader
+
+from auvpost.io import decode
+from auvpost.io.errors import IngestError
+from auvpost.io.msgs import typestore
+from auvpost.io.nav import NavTrack
+from auvpost.io.records import CameraCalibration, NavSample, Role, SonarPing, StereoFrame, TopicInfo
+from auvpost.io.tf import TfTree
+
+log = logging.getLogger("auvpost")
+
+_AUX_HINT = re.compile(r"dead_?reckon|dvl|usbl|lbl|fix|raw|gps|gnss|ins_raw", re.I)
+_LOG_SUFFIXES = (".bag", ".mcap", ".db3")
+
+
+@dataclass
+class TopicSelection:
+    """Topic names chosen by the user; None lets auvpost find the topic by its message type."""
+
+    nav: str | None = None
+    sonar: str | None = None
+    left: str | None = None
+    right: str | None = None
+    left_info: str | None = None
+    right_info: str | None = None
+
+
+@dataclass
+class ReadOptions:
+    """How messages are interpreted while reading (the ingest section of the config)."""
+
+    sonar_convention: decode.SonarConvention = decode.SonarConvention.Z_BORESIGHT
+    sonar_max_range: float = 200.0  # m: returns beyond are invalid
+    max_nav_gap: float = 2.0  # s: longest navigation gap an interpolation may bridge
+    stereo_tolerance: float = 0.005  # s: largest left/right stamp difference of a stereo pair
+    topics: TopicSelection = field(default_factory=TopicSelection)
+
+
+def find_log(path: Path) -> Path:
+    """The log file or ROS 2 folder at path, or inside a dive folder (dive.mcap, dive.bag, dive.db3, dive/)."""
+    path = Path(path)
+    if not path.exists():
+        raise IngestError(f"{path} does not exist", hint="give a .bag, .mcap, .db3, a ROS 2 bag folder or a dive folder")
+    if path.is_file():
+        if path.suffix not in _LOG_SUFFIXES:
+            raise IngestError(f"{path} is not a dive log (expected .bag, .mcap or .db3)")
+        return path
+    if (path / "metadata.yaml").exists():
+        return path
+    for name in ("dive.mcap", "dive.bag", "dive.db3", "dive"):
+        cand = path / name
+        if cand.exists() and (cand.is_file() or (cand / "metadata.yaml").exists()):
+            return cand
+    logs = sorted(p for p in path.iterdir() if p.suffix in _LOG_SUFFIXES)
+    if len(logs) == 1:
+        return logs[0]
+    raise IngestError(f"no dive log found in folder {path}", hint="expected dive.mcap, dive.bag, dive.db3 or dive/")
+
+
+def _assign_roles(conns: Sequence, selection: TopicSelection) -> dict[str, Role]:
+    """Role of every topic: by message type and name, user overrides first."""
+    roles: dict[str, Role] = {}
+    nav_candidates = []
+    for c in conns:
+        t = c.msgtype
+        if t in decode.NAV_TYPES:
+            nav_candidates.append(c.topic)
+            roles[c.topic] = Role.NAVIGATION_AUX
+        elif t in decode.SONAR_TYPES:
+            roles[c.topic] = Role.SONAR
+        elif t in decode.IMAGE_TYPES:
+            name = c.topic.lower()
+            roles[c.topic] = Role.STEREO_LEFT if "left" in name else Role.STEREO_RIGHT if "right" in name else Role.OTHER
+        elif t == decode.CAMERA_INFO_TYPE:
+            roles[c.topic] = Role.CAMERA_INFO
+        elif t == decode.TF_TYPE:
+            roles[c.topic] = Role.TF
+        elif t == decode.IMU_TYPE:
+            roles[c.topic] = Role.IMU
+        elif t in decode.DEPTH_TYPES:
+            roles[c.topic] = Role.DEPTH
+        elif t in decode.FIX_TYPES:
+            roles[c.topic] = Role.POSITION_FIX
+        else:
+            roles[c.topic] = Role.OTHER
+    if selection.nav is None and nav_candidates:
+        ranked = sorted(nav_candidates, key=lambda n: (bool(_AUX_HINT.search(n)), n))
+        roles[ranked[0]] = Role.NAVIGATION
+    overrides = {
+        selection.nav: Role.NAVIGATION, selection.sonar: Role.SONAR,
+        selection.left: Role.STEREO_LEFT, selection.right: Role.STEREO_RIGHT,
+    }
+    for topic, role in overrides.items():
+        if topic is None:
+            continue
+        if topic not in roles:
+            raise IngestError(f"topic {topic} is not in the log", hint=f"topics are: {', '.join(sorted(roles))}")
+        for other, r in roles.items():
+            if r is role and other != topic:
+                roles[other] = Role.NAVIGATION_AUX if role is Role.NAVIGATION else Role.OTHER
+        roles[topic] = role
+    return roles
+
+
+class DiveLog:
+    """An open dive log. Use as a context manager; every accessor streams, none loads the log whole."""
+
+    def __init__(self, path: Path, *, options: ReadOptions | None = None) -> None:
+        self.path = find_log(Path(path))
+        self.options = options or ReadOptions()
+        self._reader: AnyReader | None = None
+
+    def __enter__(self) -> DiveLog:
+        try:
+            self._reader = AnyReader([self.path], default_typestore=typestore())
+            self._reader.open()
+        except Exception as err:  # rosbags raises many kinds for damaged files
+            raise IngestError(
+                f"cannot open log {self.path}: {err}".rstrip(),
+                hint="the file may be truncated or not a ROS log; re-copy it from the vehicle",
+            ) from err
+        self._conns = []
+        for c in self._reader.connections:
+            if c.msgtype not in self._reader.typestore.fielddefs:
+                log.warning("skipping topic %s: unknown message type %s (no definition in the log)", c.topic, c.msgtype)
+                continue
+            self._conns.append(c)
+        if not self._conns:
+            raise IngestError(f"log {self.path} has no readable topics", hint="the log is empty or all its types are unknown")
+        self.roles = _assign_roles(self._conns, self.options.topics)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._reader is not None:
+            self._reader.close()
+            self._reader = None
+
+    @property
+    def reader(self) -> AnyReader:
+        if self._reader is None:
+            raise RuntimeError("DiveLog used outside its with-block")
+        return self._reader
+
+    @property
+    def start_time(self) -> float:
+        return self.reader.start_time * 1e-9
+
+    @property
+    def end_time(self) -> float:
+        return self.reader.end_time * 1e-9
+
+    def topics(self) -> list[TopicInfo]:
+        """Every readable topic with its type, message count and role."""
+        counts: dict[str, int] = {}
+        types: dict[str, str] = {}
+        for c in self._conns:
+            counts[c.topic] = counts.get(c.topic, 0) + c.msgcount
+            types[c.topic] = c.msgtype
+        return [TopicInfo(name=t, msgtype=types[t], count=counts[t], role=self.roles[t]) for t in sorted(counts)]
+
+    def topic_for(self, role: Role, *, required: bool = True) -> str | None:
+        names = sorted(t for t, r in self.roles.items() if r is role)
+        if names:
+            return names[0]
+        if required:
+            flag = {Role.NAVIGATION: "--nav-topic", Role.SONAR: "--sonar-topic", Role.STEREO_LEFT: "--left-topic",
+                    Role.STEREO_RIGHT: "--right-topic"}.get(role, "the config")
+            raise IngestError(f"no {role.value} topic in {self.path}", hint=f"name it with {flag}")
+        return None
+
+    def topics_with(self, role: Role) -> list[str]:
+        return sorted(t for t, r in self.roles.items() if r is role)
+
+    def messages(self, topics: Sequence[str], *, start: float | None = None, stop: float | None = None) -> Iterator[tuple[str, str, int, object]]:
+        """(topic, msgtype, record time ns, message) in record order, deserialised one at a time."""
+        conns = [c for c in self._conns if c.topic in set(topics)]
+        reader = self.reader
+        kwargs = {}
+        if start is not None:
+            kwargs["start"] = int(start * 1e9)
+        if stop is not None:
+            kwargs["stop"] = int(stop * 1e9)
+        try:
+            for conn, ts, raw in reader.messages(connections=conns, **kwargs):
+                yield conn.topic, conn.msgtype, ts, reader.deserialize(raw, conn.msgtype)
+        except IngestError:
+            raise
+        except Exception as err:
+            raise IngestError(
+                f"log {self.path} is damaged while reading {', '.join(topics)}: {err}",
+                hint="the file may be truncated; re-copy it from the vehicle",
+            ) from err
+
+    def raw_messages(self, topics: Sequence[str]) -> Iterator[tuple[object, int, bytes]]:
+        """(connection, record time ns, raw bytes) without deserialising: for statistics over big logs."""
+        conns = [c for c in self._conns if c.topic in set(topics)]
+        try:
+            yield from self.reader.messages(connections=conns)
+        except Exception as err:
+            raise IngestError(f"log {self.path} is damaged: {err}", hint="the file may be truncated; re-copy it") from err
+
+    # ---- decoded streams -------------------------------------------------------------------------------------
+
+    def navigation(self, *, start: float | None = None, stop: float | None = None) -> Iterator[NavSample]:
+        topic = self.topic_for(Role.NAVIGATION)
+        for _, msgtype, _, msg in self.messages([topic], start=start, stop=stop):
+            yield decode.navigation(msg, msgtype)
+
+    def nav_track(self) -> NavTrack:
+        """The whole navigation track (small: a few floats per sample), for interpolation at sensor times."""
+        return NavTrack.from_samples(self.navigation(), max_gap=self.options.max_nav_gap)
+
+    def sonar(self, *, start: float | None = None, stop: float | None = None) -> Iterator[SonarPing]:
+        topic = self.options.topics.sonar or self.topic_for(Role.SONAR)
+        msgtype = next(c.msgtype for c in self._conns if c.topic == topic)
+        if msgtype not in decode.SONAR_TYPES:
+            raise IngestError(
+                f"topic {topic} has type {msgtype}, which auvpost cannot decode as sonar",
+                hint=f"supported: {', '.join(decode.SONAR_TYPES)}",
+            )
+        for _, mtype, _, msg in self.messages([topic], start=start, stop=stop):
+            yield decode.sonar(msg, mtype, convention=self.options.sonar_convention, max_range=self.options.sonar_max_range)
+
+    def tf_tree(self) -> TfTree:
+        tree = TfTree()
+        topics = self.topics_with(Role.TF)
+        for topic, _, _, msg in self.messages(topics):
+            for tf in decode.transforms(msg, static=topic.rstrip("/").endswith("tf_static")):
+                tree.add(tf)
+        return tree
+
+    def _info_topic(self, image_topic: str, explicit: str | None) -> str | None:
+        if explicit:
+            return explicit
+        ns = image_topic.rsplit("/", 1)[0]
+        infos = self.topics_with(Role.CAMERA_INFO)
+        same_ns = [t for t in infos if t.rsplit("/", 1)[0] == ns]
+        return same_ns[0] if same_ns else None
+
+    def calibrations(self) -> tuple[CameraCalibration | None, CameraCalibration | None]:
+        """The first CameraInfo of each side (calibrations are constant through a dive)."""
+        sel = self.options.topics
+        left = self._info_topic(self.topic_for(Role.STEREO_LEFT), sel.left_info)
+        right = self._info_topic(self.topic_for(Role.STEREO_RIGHT), sel.right_info)
+        found: dict[str, CameraCalibration] = {}
+        wanted = [t for t in (left, right) if t]
+        for topic, _, _, msg in self.messages(wanted):
+            found.setdefault(topic, decode.camera_info(msg))
+            if len(found) == len(set(wanted)):
+                break
+        return found.get(left), found.get(right)
+
+    def stereo(self, *, start: float | None = None, stop: float | None = None) -> Iterator[StereoFrame]:
+        """Left/right images paired by header stamp within the tolerance; unpaired images are dropped."""
+        left_topic = self.topic_for(Role.STEREO_LEFT)
+        right_topic = self.topic_for(Role.STEREO_RIGHT)
+        left_cal, right_cal = self.calibrations()
+        tol = self.options.stereo_tolerance
+        pending: dict[str, deque] = {left_topic: deque(), right_topic: deque()}
+        for topic, _, _, msg in self.messages([left_topic, right_topic], start=start, stop=stop):
+            t = decode.stamp(msg)
+            other = right_topic if topic == left_topic else left_topic
+            queue = pending[other]
+            while queue and queue[0][0] < t - tol:
+                queue.popleft()
+            if queue and abs(queue[0][0] - t) <= tol:
+                t_other, msg_other = queue.popleft()
+                lmsg, rmsg, tl, tr = (msg, msg_other, t, t_other) if topic == left_topic else (msg_other, msg, t_other, t)
+                yield StereoFrame(
+                    t=tl, left=decode.image(lmsg), right=decode.image(rmsg),
+                    left_calibration=left_cal, right_calibration=right_cal, dt=tr - tl,
+                )
+            else:
+                pending[topic].append((t, msg))
+                if len(pending[topic]) > 8:  # the other side lost frames: bound the buffer
+                    pending[topic].popleft()

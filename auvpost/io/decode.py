@@ -1,0 +1,233 @@
+"""Decoders from deserialised ROS messages to auvpost records, one per supported message type."""
+
+from __future__ import annotations
+
+from enum import StrEnum
+
+import cv2
+import numpy as np
+from rosbags.image import message_to_cvimage
+
+from auvpost.geometry import R_ENU_NED, R_FLU_FRD, matrix_to_quat, quat_to_matrix
+from auvpost.io.records import CameraCalibration, NavSample, SonarPing, Transform
+
+NAV_TYPES = (
+    "nav_msgs/msg/Odometry",
+    "geometry_msgs/msg/PoseWithCovarianceStamped",
+    "geometry_msgs/msg/PoseStamped",
+)
+SONAR_TYPES = (
+    "sensor_msgs/msg/LaserScan",
+    "sensor_msgs/msg/PointCloud2",
+    "sensor_msgs/msg/PointCloud",
+    "marine_acoustic_msgs/msg/SonarDetections",
+    "acoustic_msgs/msg/SonarDetections",
+    "marine_acoustic_msgs/msg/ProjectedSonarImage",
+    "acoustic_msgs/msg/ProjectedSonarImage",
+)
+IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
+CAMERA_INFO_TYPE = "sensor_msgs/msg/CameraInfo"
+TF_TYPE = "tf2_msgs/msg/TFMessage"
+IMU_TYPE = "sensor_msgs/msg/Imu"
+DEPTH_TYPES = ("sensor_msgs/msg/FluidPressure",)
+FIX_TYPES = ("sensor_msgs/msg/NavSatFix",)
+
+
+class SonarConvention(StrEnum):
+    """How marine_acoustic_msgs beam angles map to the sensor frame (changed in marine_acoustic_msgs 1.1.0)."""
+
+    Z_BORESIGHT = "z_boresight"  # ≥ 1.1: boresight +z, fan in the y–z plane, tx angle towards +x
+    X_BORESIGHT = "x_boresight"  # acoustic_msgs / < 1.1: boresight +x, fan in the x–y plane (ALGORITHMS.md eq. 1)
+
+
+def stamp(msg: object) -> float:
+    """Header stamp of a stamped message, float seconds."""
+    s = msg.header.stamp
+    return s.sec + s.nanosec * 1e-9
+
+
+def _is_ned(frame_id: str) -> bool:
+    return frame_id.lower().rstrip("/").endswith("_ned")
+
+
+def _pose_arrays(pose: object) -> tuple[np.ndarray, np.ndarray]:
+    p, q = pose.position, pose.orientation
+    return np.array([p.x, p.y, p.z], float), np.array([q.x, q.y, q.z, q.w], float)
+
+
+def navigation(msg: object, msgtype: str) -> NavSample:
+    """Odometry / PoseWithCovarianceStamped / PoseStamped → NavSample in ENU (from NED when the frame is *_ned).
+
+    A NED world goes with an FRD body (REP-105's *_ned convention), so both are converted: the world by
+    R_ENU_NED on the left, the body by R_FLU_FRD on the right. The covariance is rotated into ENU axes.
+    """
+    if msgtype == "geometry_msgs/msg/PoseStamped":
+        pose, cov = msg.pose, None
+    else:
+        pose, cov = msg.pose.pose, np.asarray(msg.pose.covariance, float).reshape(6, 6)
+    position, orientation = _pose_arrays(pose)
+    frame = msg.header.frame_id
+    if _is_ned(frame):
+        position = R_ENU_NED @ position
+        orientation = matrix_to_quat(R_ENU_NED @ quat_to_matrix(orientation) @ R_FLU_FRD)
+        if cov is not None:
+            big = np.zeros((6, 6))
+            big[:3, :3] = big[3:, 3:] = R_ENU_NED
+            cov = big @ cov @ big.T
+    if cov is not None and not np.any(cov):
+        cov = None
+    return NavSample(t=stamp(msg), position=position, orientation=orientation, covariance=cov, frame_id=frame)
+
+
+def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    r = np.linalg.norm(v, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return v / r[:, None], r
+
+
+def _beam_directions(tx: np.ndarray, rx: np.ndarray, convention: SonarConvention) -> np.ndarray:
+    ct = np.cos(tx)
+    d = np.stack([np.sin(tx), np.sin(rx) * ct, np.cos(rx) * ct], axis=1)
+    return d[:, ::-1].copy() if convention is SonarConvention.X_BORESIGHT else d
+
+
+def _limits(ranges: np.ndarray, max_range: float, min_range: float = 0.0) -> np.ndarray:
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(ranges) & (ranges > min_range) & (ranges <= max_range)
+
+
+def sonar(msg: object, msgtype: str, *, convention: SonarConvention, max_range: float) -> SonarPing:
+    """Any supported sonar message → SonarPing (beams with no usable return are kept, flagged invalid)."""
+    kind = msgtype.rsplit("/", 1)[-1]
+    frame = msg.header.frame_id
+    if kind == "LaserScan":
+        n = len(msg.ranges)
+        angles = msg.angle_min + msg.angle_increment * np.arange(n)
+        ranges = np.asarray(msg.ranges, float)
+        dirs = np.stack([np.cos(angles), np.sin(angles), np.zeros(n)], axis=1)
+        limit = min(max_range, msg.range_max) if msg.range_max > 0 else max_range
+        valid = _limits(ranges, limit, msg.range_min)
+        inten = np.asarray(msg.intensities, float) if len(msg.intensities) == n else np.zeros(n)
+        offsets = msg.time_increment * np.arange(n)
+    elif kind in ("PointCloud2", "PointCloud"):
+        points, inten = _cloud_points(msg, kind)
+        dirs, ranges = _unit(points)
+        n = len(ranges)
+        angles = np.arctan2(points[:, 1], points[:, 0])
+        valid = _limits(ranges, max_range)
+        offsets = np.zeros(n)
+        limit = max_range
+    elif kind == "SonarDetections":
+        twtt = np.asarray(msg.two_way_travel_times, float)
+        n = len(twtt)
+        ranges = twtt * msg.ping_info.sound_speed / 2.0
+        flags = np.fromiter((f.flag for f in msg.flags), np.uint8, count=len(msg.flags))
+        if flags.size != n:
+            flags = np.zeros(n, np.uint8)
+        rx = np.asarray(msg.rx_angles, float)
+        tx = np.asarray(msg.tx_angles, float) if len(msg.tx_angles) == n else np.zeros(n)
+        dirs = _beam_directions(tx, rx, convention)
+        angles = rx
+        valid = _limits(ranges, max_range) & (flags == 0)
+        inten = np.asarray(msg.intensities, float) if len(msg.intensities) == n else np.zeros(n)
+        delays = np.asarray(msg.tx_delays, float) if len(msg.tx_delays) == n else np.zeros(n)
+        offsets = delays + np.nan_to_num(twtt)
+        limit = max_range
+    elif kind == "ProjectedSonarImage":
+        ranges, inten, dirs = _strongest_returns(msg, convention)
+        n = len(ranges)
+        angles = np.arctan2(dirs[:, 1], dirs[:, 2] if convention is SonarConvention.Z_BORESIGHT else dirs[:, 0])
+        valid = _limits(ranges, max_range)
+        offsets = np.zeros(n)
+        limit = max_range
+    else:  # pragma: no cover - guarded by the caller's type check
+        raise ValueError(msgtype)
+    ranges = np.where(np.isfinite(ranges), ranges, np.nan)
+    return SonarPing(
+        t=stamp(msg), frame_id=frame, directions=dirs, ranges=ranges, intensities=inten, valid=valid,
+        angles=angles, time_offsets=offsets, max_range=float(limit),
+    )
+
+
+_PC2_DTYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
+
+
+def _cloud_points(msg: object, kind: str) -> tuple[np.ndarray, np.ndarray]:
+    if kind == "PointCloud":
+        pts = np.array([[p.x, p.y, p.z] for p in msg.points], float).reshape(-1, 3)
+        inten = np.zeros(len(pts))
+        for ch in msg.channels:
+            if ch.name.lower() in ("intensity", "intensities") and len(ch.values) == len(pts):
+                inten = np.asarray(ch.values, float)
+        return pts, inten
+    endian = ">" if msg.is_bigendian else "<"
+    fields = {f.name: f for f in msg.fields}
+    names = [n for n in ("x", "y", "z", "intensity") if n in fields]
+    dtype = np.dtype({
+        "names": names,
+        "formats": [endian + _PC2_DTYPES[fields[n].datatype] for n in names],
+        "offsets": [fields[n].offset for n in names],
+        "itemsize": msg.point_step,
+    })
+    count = msg.width * msg.height
+    arr = np.frombuffer(np.asarray(msg.data, np.uint8).tobytes(), dtype=dtype, count=count)
+    pts = np.stack([arr["x"], arr["y"], arr["z"]], axis=1).astype(float)
+    inten = arr["intensity"].astype(float) if "intensity" in names else np.zeros(count)
+    return pts, inten
+
+
+_SONAR_DTYPES = {0: "u1", 1: "i1", 2: "u2", 3: "i2", 4: "u4", 5: "i4", 8: "f4"}
+
+
+def _strongest_returns(msg: object, convention: SonarConvention) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per beam of a projected sonar image, the range bin with the strongest echo (bottom detection)."""
+    img = msg.image
+    beams = int(img.beam_count)
+    bins = np.asarray(msg.ranges, float)
+    dt = np.dtype((">" if img.is_bigendian else "<") + _SONAR_DTYPES.get(int(img.dtype), "u1"))
+    data = np.frombuffer(np.asarray(img.data, np.uint8).tobytes(), dtype=dt)
+    data = data[: beams * len(bins)].reshape(len(bins), beams).astype(float)
+    best = np.argmax(data, axis=0)
+    ranges = bins[best] if len(bins) else np.full(beams, np.nan)
+    inten = data[best, np.arange(beams)] if len(bins) else np.zeros(beams)
+    ranges = np.where(inten > 0, ranges, np.nan)
+    vecs = np.array([[v.x, v.y, v.z] for v in msg.beam_directions], float).reshape(-1, 3)
+    dirs, _ = _unit(vecs)
+    return ranges, inten, dirs
+
+
+def camera_info(msg: object) -> CameraCalibration:
+    """CameraInfo → calibration; accepts ROS 1 (D, K, R, P) and ROS 2 (d, k, r, p) spellings."""
+    def field(lower: str) -> np.ndarray:
+        return np.asarray(getattr(msg, lower, None) if hasattr(msg, lower) else getattr(msg, lower.upper()), float)
+
+    return CameraCalibration(
+        width=int(msg.width), height=int(msg.height), K=field("k").reshape(3, 3), D=field("d").ravel(),
+        R=field("r").reshape(3, 3), P=field("p").reshape(3, 4), distortion_model=str(msg.distortion_model),
+        frame_id=msg.header.frame_id,
+    )
+
+
+def image(msg: object) -> np.ndarray:
+    """Image or CompressedImage → uint8 array: BGR for colour, 2-D for mono."""
+    enc = getattr(msg, "encoding", "").lower()
+    if enc.startswith("mono") or enc in ("8uc1", "16uc1"):
+        out = message_to_cvimage(msg)
+    else:
+        out = message_to_cvimage(msg, "bgr8")
+    if out.dtype != np.uint8:
+        out = cv2.normalize(out, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+    return out
+
+
+def transforms(msg: object, *, static: bool) -> list[Transform]:
+    """TFMessage → transforms (child → parent)."""
+    out = []
+    for ts in msg.transforms:
+        tr, rot = ts.transform.translation, ts.transform.rotation
+        out.append(Transform(
+            parent=ts.header.frame_id, child=ts.child_frame_id,
+            translation=np.array([tr.x, tr.y, tr.z], float), rotation=np.array([rot.x, rot.y, rot.z, rot.w], float),
+            t=float("-inf") if static else stamp(ts), static=static,
+        ))
+    return out
