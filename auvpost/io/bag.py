@@ -185,6 +185,8 @@ class DiveLog:
     def messages(self, topics: Sequence[str], *, start: float | None = None, stop: float | None = None) -> Iterator[tuple[str, str, int, object]]:
         """(topic, msgtype, record time ns, message) in record order, deserialised one at a time."""
         conns = [c for c in self._conns if c.topic in set(topics)]
+        if not conns:  # AnyReader reads every topic when given none
+            return
         reader = self.reader
         kwargs = {}
         if start is not None:
@@ -205,6 +207,8 @@ class DiveLog:
     def raw_messages(self, topics: Sequence[str]) -> Iterator[tuple[object, int, bytes]]:
         """(connection, record time ns, raw bytes) without deserialising: for statistics over big logs."""
         conns = [c for c in self._conns if c.topic in set(topics)]
+        if not conns:
+            return
         try:
             yield from self.reader.messages(connections=conns)
         except Exception as err:
@@ -241,12 +245,16 @@ class DiveLog:
         return tree
 
     def _info_topic(self, image_topic: str, explicit: str | None) -> str | None:
+        """The CameraInfo beside an image topic: the one whose namespace is the longest prefix of the image's
+        (/stereo/left/camera_info for /stereo/left/image_raw/compressed)."""
         if explicit:
             return explicit
-        ns = image_topic.rsplit("/", 1)[0]
-        infos = self.topics_with(Role.CAMERA_INFO)
-        same_ns = [t for t in infos if t.rsplit("/", 1)[0] == ns]
-        return same_ns[0] if same_ns else None
+        best = None
+        for info in self.topics_with(Role.CAMERA_INFO):
+            ns = info.rsplit("/", 1)[0] + "/"
+            if image_topic.startswith(ns) and (best is None or len(ns) > len(best.rsplit("/", 1)[0]) + 1):
+                best = info
+        return best
 
     def calibrations(self) -> tuple[CameraCalibration | None, CameraCalibration | None]:
         """The first CameraInfo of each side (calibrations are constant through a dive)."""

@@ -116,13 +116,15 @@ def camera_info(w: LogWriter, t: float, cal: CameraCalibration) -> object:
                  distortion_model=cal.distortion_model, binning_x=0, binning_y=0, roi=roi, **mats)
 
 
-def image(w: LogWriter, t: float, frame_id: str, pixels: np.ndarray, *, compressed: bool = False) -> tuple[str, object]:
-    """(msgtype, message) for a BGR or mono uint8 image, raw or PNG-compressed."""
+def image(w: LogWriter, t: float, frame_id: str, pixels: np.ndarray, *, compression: str | None = None,
+          quality: int = 92) -> tuple[str, object]:
+    """(msgtype, message) for a BGR or mono uint8 image: raw, or compressed as "png" or "jpeg"."""
     header = w.header(t, frame_id)
-    if compressed:
-        ok, buf = cv2.imencode(".png", pixels)
+    if compression:
+        params = [cv2.IMWRITE_JPEG_QUALITY, quality] if compression == "jpeg" else []
+        ok, buf = cv2.imencode(".jpg" if compression == "jpeg" else ".png", pixels, params)
         return "sensor_msgs/msg/CompressedImage", w.msg("sensor_msgs/msg/CompressedImage", header=header,
-                                                        format="png", data=buf.ravel())
+                                                        format=compression, data=buf.ravel())
     mono = pixels.ndim == 2
     h, wd = pixels.shape[:2]
     return "sensor_msgs/msg/Image", w.msg(

@@ -52,6 +52,6 @@ class TfTree:
         if target_root != source_root:
             raise IngestError(
                 f"no TF path from frame '{source}' to '{target}'",
-                hint="log the mounting transform on /tf_static or give it in the config (ingest.sensor_mounts)",
+                hint="log the mounting transform on /tf_static",
             )
         return np.linalg.inv(root_from_target) @ root_from_source

@@ -1,0 +1,131 @@
+"""The auvpost command line: parses options and calls library actions; no logic lives here."""
+
+from __future__ import annotations
+
+import functools
+import json
+import logging
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from auvpost import progress
+from auvpost.errors import AuvpostError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="Offline post-processing of AUV inspection dives.")
+_state = {"debug": False}
+err_console = Console(stderr=True)
+log = logging.getLogger("auvpost")
+
+
+@app.callback()
+def _root(
+    debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks of errors.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars or warnings.")] = False,
+) -> None:
+    _state["debug"] = debug
+    progress.set_quiet(quiet)
+    logging.basicConfig(level=logging.ERROR if quiet else logging.WARNING, format="warning: %(message)s",
+                        stream=sys.stderr)
+
+
+def guarded(fn):
+    """Turn auvpost's own errors into one line on stderr and exit code 2 (a traceback with --debug)."""
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except AuvpostError as err:
+            if _state["debug"]:
+                raise
+            typer.echo(f"error: {err.one_line()}", err=True)
+            raise typer.Exit(2) from None
+    return wrapper
+
+
+TopicOpt = Annotated[Optional[str], typer.Option(help="Override the topic found by message type.")]
+ConfigOpt = Annotated[Optional[Path], typer.Option("--config", help="YAML config overlaid on the defaults.")]
+
+
+def _read_overrides(nav_topic, sonar_topic, left_topic, right_topic) -> dict:
+    topics = {k: v for k, v in {"nav": nav_topic, "sonar": sonar_topic, "left": left_topic, "right": right_topic}.items() if v}
+    return {"ingest": {"topics": topics}} if topics else {}
+
+
+@app.command()
+@guarded
+def info(
+    log_path: Annotated[Path, typer.Argument(metavar="LOG", help="A .bag, .mcap, .db3, ROS 2 bag folder or dive folder.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON for machines.")] = False,
+    nav_topic: TopicOpt = None, sonar_topic: TopicOpt = None, left_topic: TopicOpt = None, right_topic: TopicOpt = None,
+    config: ConfigOpt = None,
+) -> None:
+    """Duration, topics (type, count, rate, role) and per-role timing health of a dive log."""
+    from auvpost.config import load_config
+    from auvpost.io.bag import DiveLog
+    from auvpost.io.info import log_info
+
+    cfg = load_config(dive_dir=log_path if log_path.is_dir() else None, config_file=config,
+                      overrides=_read_overrides(nav_topic, sonar_topic, left_topic, right_topic))
+    with DiveLog(log_path, options=cfg.ingest) as dive:
+        summary = log_info(dive)
+    if as_json:
+        typer.echo(json.dumps(summary, indent=2))
+        return
+    console = Console()
+    console.print(f"[bold]{summary['path']}[/]  duration {summary['duration_s']:.1f} s, {summary['messages']} messages")
+    table = Table("topic", "type", "count", "rate Hz", "role")
+    for t in summary["topics"]:
+        table.add_row(t["topic"], t["type"], str(t["count"]), f"{t['rate_hz']:.2f}", t["role"])
+    console.print(table)
+    roles = Table("role", "stamp − record offset (mean ± std, s)", "largest gap s", "non-monotonic")
+    for name, r in sorted(summary["roles"].items()):
+        o = r["stamp_offset_s"]
+        roles.add_row(name, f"{o['mean']:+.4f} ± {o['std']:.4f}", f"{r['largest_gap_s']:.3f}", str(r["non_monotonic"]))
+    console.print(roles)
+
+
+@app.command()
+@guarded
+def simulate(
+    out: Annotated[Path, typer.Option("--out", help="New folder for the dive (log, objects.yaml, truth/).")],
+    scene: Annotated[str, typer.Option(help="manifold, flat or breakwater.")] = "manifold",
+    seed: Annotated[int, typer.Option(help="Random seed: the same seed gives the same dive.")] = 0,
+    fmt: Annotated[str, typer.Option("--format", help="mcap, db3 (ROS 2 folder) or bag (ROS 1).")] = "mcap",
+    duration: Annotated[Optional[float], typer.Option(help="Seconds of dive; default the whole mission.")] = None,
+    image_size: Annotated[Optional[str], typer.Option(help="Camera resolution WxH, e.g. 640x480.")] = None,
+    sonar_message: Annotated[Optional[str], typer.Option(help="detections, laserscan or pointcloud2.")] = None,
+    beams: Annotated[Optional[int], typer.Option(help="MBES beams per ping.")] = None,
+    ping_rate: Annotated[Optional[float], typer.Option(help="MBES pings per second.")] = None,
+    no_photo: Annotated[bool, typer.Option("--no-photo", help="Survey only, no stereo photo passes.")] = False,
+    extra_mesh: Annotated[Optional[Path], typer.Option(help="PLY/OBJ mesh placed as an extra object.")] = None,
+    config: ConfigOpt = None,
+) -> None:
+    """Simulate an inspection dive with ground truth: MBES survey, stereo photo passes, real-world navigation."""
+    from auvpost.config import load_config
+    from auvpost.sim.dive import simulate as run_simulation
+
+    sim: dict = {"scene": scene, "seed": seed, "format": fmt, "duration": duration, "photo_passes": not no_photo}
+    if extra_mesh is not None:
+        sim["extra_mesh"] = str(extra_mesh)
+    if image_size:
+        try:
+            width, height = (int(v) for v in image_size.lower().split("x"))
+        except ValueError:
+            raise typer.BadParameter("expected WxH, e.g. 640x480", param_hint="--image-size") from None
+        sim["camera"] = {"width": width, "height": height}
+    mbes = {k: v for k, v in {"message": sonar_message, "beams": beams, "rate": ping_rate}.items() if v is not None}
+    if mbes:
+        sim["mbes"] = mbes
+    cfg = load_config(config_file=config, overrides={"sim": sim})
+    path = run_simulation(cfg.sim, out)
+    typer.echo(str(path))
+
+
+def main() -> None:
+    app()

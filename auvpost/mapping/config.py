@@ -1,0 +1,24 @@
+"""Configuration of the map step (section `map` of auvpost.yaml)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass
+class MapConfig:
+    resolution: float = 0.1  # m, voxel edge
+    p_hit: float = 0.7  # P(occupied | return in voxel), OctoMap's default
+    p_miss: float = 0.4  # P(occupied | beam crossed voxel)
+    clamp_min: float = 0.1192  # probability clamping, as OctoMap (log-odds −2.0)
+    clamp_max: float = 0.971  # (log-odds +3.51)
+    occupied_threshold: float = 0.5  # P above which a voxel counts as occupied
+    elevation_threshold: float = 0.4  # τ: P above which a voxel can be the elevation map's top (Viswanathan 2017)
+    clear_beyond_max_range: bool = False  # a beam with no return within max range clears free space up to max range
+    max_range: float = 60.0  # m: returns beyond are not hits
+    nav_sigma: float | None = None  # m: σ of the information map's Gaussian; None = from the nav covariance
+    nav_sigma_default: float = 0.3  # m: σ when the log has no covariance and none is given
+    detection_k: float = 6.0  # a cell is "high information" above median + k · MAD-σ of the map
+    min_object_area: float = 1.0  # m²: smaller high-information regions are noise
+    min_object_height: float = 0.3  # m above the surrounding seabed
+    static_pose: list[float] | None = None  # x y z qx qy qz qw of a fixed-mount sonar (tank, tripod); skips nav

@@ -1,0 +1,86 @@
+"""Configuration of the dive simulator (`auvpost simulate`). Lengths m, angles deg, times s, rates Hz."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+from auvpost.io.writer import LogFormat
+
+
+class SceneKind(StrEnum):
+    MANIFOLD = "manifold"  # a subsea manifold several metres across on a gently sloping seabed
+    FLAT = "flat"  # a low object lying on the seabed
+    BREAKWATER = "breakwater"  # three 12 × 12 × 8 m blocks, as in the paper's simulation
+
+
+class SonarMessage(StrEnum):
+    DETECTIONS = "detections"  # marine_acoustic_msgs/SonarDetections
+    LASERSCAN = "laserscan"  # sensor_msgs/LaserScan
+    POINTCLOUD2 = "pointcloud2"  # sensor_msgs/PointCloud2
+
+
+@dataclass
+class MbesConfig:
+    beams: int = 256
+    swath_deg: float = 120.0  # full fan, ±60°
+    rate: float = 10.0
+    max_range: float = 60.0
+    range_noise: float = 0.02  # σ, m, plus range_noise_rel · range
+    range_noise_rel: float = 0.001
+    dropout: float = 0.02  # share of beams with no detection
+    flagged: float = 0.01  # share of beams flagged bad (their range is an outlier)
+    message: SonarMessage = SonarMessage.DETECTIONS
+    mount_xyz: list[float] = field(default_factory=lambda: [0.6, 0.0, -0.35])  # in base_link
+
+
+@dataclass
+class CameraConfig:
+    width: int = 640
+    height: int = 480
+    hfov_deg: float = 70.0
+    baseline: float = 0.2  # m
+    k1: float = -0.05  # radial distortion (plumb_bob)
+    k2: float = 0.01
+    rate: float = 2.0  # stereo pairs per second during photo passes
+    tilt_deg: float = 25.0  # optical axis tilted forward from straight down
+    mount_xyz: list[float] = field(default_factory=lambda: [0.9, -0.1, -0.3])  # left camera in base_link
+    noise: float = 2.0  # σ of pixel noise, grey levels
+    jpeg_quality: int = 92  # 0 logs raw sensor_msgs/Image
+    attenuation: list[float] = field(default_factory=lambda: [0.04, 0.05, 0.14])  # β per channel B, G, R, 1/m
+    backscatter: list[float] = field(default_factory=lambda: [70.0, 60.0, 20.0])  # B∞ per channel B, G, R
+    strobe_power: float = 2.2
+
+
+@dataclass
+class NavConfig:
+    rate: float = 10.0  # filtered navigation and dead-reckoning output
+    dvl_noise: float = 0.01  # m/s σ per axis per sample
+    dvl_bias: float = 0.004  # m/s σ of the constant velocity bias per axis
+    heading_noise_deg: float = 0.1
+    heading_drift_deg: float = 0.02  # random-walk σ per √s
+    depth_noise: float = 0.05  # m σ
+    depth_rate: float = 5.0
+    usbl_interval: float = 5.0  # s between acoustic fixes
+    usbl_noise: float = 0.4  # m σ per horizontal axis
+    imu_rate: float = 20.0
+
+
+@dataclass
+class SimConfig:
+    scene: SceneKind = SceneKind.MANIFOLD
+    seed: int = 0
+    format: LogFormat = LogFormat.MCAP
+    duration: float | None = None  # s; None = the whole mission (survey then photo passes)
+    speed: float = 1.2  # m/s
+    turn_radius: float = 4.0  # m
+    survey_altitude: float | None = None  # m; None = per scene
+    photo_altitude: float = 3.0  # m above the object's top during photo passes
+    photo_passes: bool = True
+    object_position_sigma: float = 0.5  # m: a-priori database error, horizontal σ
+    object_depth_sigma: float = 0.2  # m
+    object_yaw_sigma_deg: float = 2.0
+    extra_mesh: str | None = None  # PLY/OBJ placed as an extra object at the scene's free spot
+    mbes: MbesConfig = field(default_factory=MbesConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    nav: NavConfig = field(default_factory=NavConfig)

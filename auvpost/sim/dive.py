@@ -1,0 +1,204 @@
+"""`auvpost simulate`: build a scene, fly the mission, log every sensor into a dive log, write the truth."""
+
+from __future__ import annotations
+
+import csv
+import heapq
+import shutil
+from pathlib import Path
+
+import numpy as np
+import open3d as o3d
+import yaml
+
+from auvpost.geometry import matrix_to_quat, quat_to_matrix
+from auvpost.io import encode
+from auvpost.io.records import NavSample, SonarPing, Transform
+from auvpost.io.workspace import dumps
+from auvpost.io.writer import LogWriter
+from auvpost.progress import progress
+from auvpost.sim.config import SimConfig, SonarMessage
+from auvpost.sim.errors import SimulationError
+from auvpost.sim.mission import build_trajectory
+from auvpost.sim.navigation import depth_to_pressure, simulate_navigation, truth_track
+from auvpost.sim.scene import Scene, build_scene
+from auvpost.sim.sensors import MBES_MOUNT_QUAT, RayScene, StereoRenderer, mbes_angles, mbes_directions, simulate_ping
+
+WORLD = "map"
+BODY = "base_link"
+# record time − header stamp per stream: transport and processing latency, as real logs show
+LATENCY = {"nav": 0.004, "dr": 0.004, "usbl": 0.8, "depth": 0.01, "imu": 0.002, "sonar": 0.06, "image": 0.03, "tf": 0.0}
+
+# The LaserScan variant keeps its beams in the x–y plane: its mount carries the extra x ↔ z turn.
+_LASER_TO_SONAR = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+
+
+def _sonar_mount_quat(message: SonarMessage) -> np.ndarray:
+    if message is SonarMessage.LASERSCAN:
+        return matrix_to_quat(quat_to_matrix(MBES_MOUNT_QUAT) @ _LASER_TO_SONAR)
+    return MBES_MOUNT_QUAT
+
+
+def simulate(config: SimConfig, out: Path) -> Path:
+    """Write a whole simulated dive into the folder `out` (which must not hold a dive yet); returns `out`."""
+    out = Path(out)
+    if out.exists() and any(out.iterdir()):
+        raise SimulationError(f"output folder {out} is not empty", hint="give a new folder or remove it")
+    stage = out.with_name(f".{out.name}.partial")
+    if stage.exists():
+        shutil.rmtree(stage)
+    stage.mkdir(parents=True)
+    try:
+        scene = build_scene(config)
+        traj = build_trajectory(scene, config, config.mbes.swath_deg / 2)
+        nav = simulate_navigation(traj, config.nav, config.seed)
+        sensor_times = _write_log(stage / config.format.log_name(), scene, traj, nav, config)
+        _write_truth(stage / "truth", scene, traj, sensor_times)
+        _write_objects(stage / "objects.yaml", scene, config)
+        if out.exists():
+            out.rmdir()
+        stage.rename(out)
+    finally:
+        if stage.exists():
+            shutil.rmtree(stage)
+    return out
+
+
+def _events(traj, nav, config: SimConfig) -> list[tuple[float, int, str, int]]:
+    """(record time, tie-break, stream, index) of every message, in the order a logger would write them."""
+    t0, t1 = traj.times[0], traj.times[-1]
+    rng = np.random.default_rng(config.seed + 4000)
+    streams = {
+        "nav": nav.t, "dr": nav.t, "usbl": nav.usbl_t, "depth": nav.depth_t, "imu": nav.imu_t,
+        "sonar": np.arange(t0, t1 - 0.2, 1.0 / config.mbes.rate),
+    }
+    if config.photo_passes:
+        cam_t = np.arange(t0, t1, 1.0 / config.camera.rate)
+        in_photo = np.interp(cam_t, traj.times, traj.phase) > 0.99
+        streams["image"] = cam_t[in_photo]
+    events = [(t0, 0, "tf", 0)]
+    for order, (name, times) in enumerate(sorted(streams.items()), start=1):
+        jitter = rng.uniform(0, 0.001, len(times))
+        events += [(float(t + LATENCY[name] + j), order, name, i) for i, (t, j) in enumerate(zip(times, jitter))]
+    heapq.heapify(events)
+    return [heapq.heappop(events) for _ in range(len(events))], streams
+
+
+def _write_log(path: Path, scene: Scene, traj, nav, config: SimConfig) -> np.ndarray:
+    events, streams = _events(traj, nav, config)
+    truth = truth_track(traj)
+    rays = RayScene(scene)
+    renderer = StereoRenderer(rays, config.camera) if "image" in streams else None
+    angles = mbes_angles(config.mbes)
+    sonar_dirs = mbes_directions(angles)
+    mount = _sonar_mount_quat(config.mbes.message)
+    cov_dr = np.zeros((6, 6))
+    with LogWriter(path, config.format) as w, progress("simulating dive", total=len(events)) as advance:
+        for t_rec, _, stream, i in events:
+            advance(1)
+            if stream == "tf":
+                tfs = [Transform(BODY, "mbes", np.asarray(config.mbes.mount_xyz, float), mount)]
+                if renderer is not None:
+                    rq = matrix_to_quat(renderer.r_bc)
+                    tfs += [Transform(BODY, "camera_left_optical", renderer.left_mount, rq),
+                            Transform(BODY, "camera_right_optical", renderer.right_mount, rq)]
+                w.write("/tf_static", "tf2_msgs/msg/TFMessage", t_rec, encode.tf_message(w, tfs, traj.times[0]))
+            elif stream in ("nav", "dr"):
+                position = nav.position[i] if stream == "nav" else nav.dr_position[i]
+                cov = nav.covariance[i] if stream == "nav" else cov_dr
+                sample = NavSample(nav.t[i], position, nav.orientation[i], cov, WORLD)
+                topic = "/nav/odometry" if stream == "nav" else "/nav/dead_reckoning"
+                w.write(topic, "nav_msgs/msg/Odometry", t_rec, encode.navigation(w, sample, "nav_msgs/msg/Odometry"))
+            elif stream == "usbl":
+                z = -np.interp(nav.usbl_t[i], nav.depth_t, nav.depth)
+                cov = np.diag([config.nav.usbl_noise ** 2] * 2 + [config.nav.depth_noise ** 2, 0, 0, 0])
+                sample = NavSample(nav.usbl_t[i], np.array([*nav.usbl_xy[i], z]), np.array([0, 0, 0, 1.0]), cov, WORLD)
+                msgtype = "geometry_msgs/msg/PoseWithCovarianceStamped"
+                w.write("/nav/usbl", msgtype, t_rec, encode.navigation(w, sample, msgtype))
+            elif stream == "depth":
+                msg = encode.fluid_pressure(w, nav.depth_t[i], "pressure", depth_to_pressure(nav.depth[i]),
+                                            (1025 * 9.81 * config.nav.depth_noise) ** 2)
+                w.write("/nav/pressure", "sensor_msgs/msg/FluidPressure", t_rec, msg)
+            elif stream == "imu":
+                msg = encode.imu(w, nav.imu_t[i], BODY, nav.imu_orientation[i], nav.imu_rate[i], nav.imu_accel[i])
+                w.write("/imu/data", "sensor_msgs/msg/Imu", t_rec, msg)
+            elif stream == "sonar":
+                t = float(streams["sonar"][i])
+                ping = simulate_ping(rays, config.mbes, t, lambda ts: truth.interpolate(ts)[:2],
+                                     np.random.default_rng([config.seed, 5, i]))
+                _write_ping(w, config, ping, angles, sonar_dirs, t_rec)
+            elif stream == "image":
+                t = float(streams["image"][i])
+                pos, quat, _ = truth.interpolate([t])
+                for side, cal in (("left", renderer.left_cal), ("right", renderer.right_cal)):
+                    pix = renderer.render(pos[0], quat[0], side, np.random.default_rng([config.seed, 6, i, side == "right"]))
+                    compression = "jpeg" if config.camera.jpeg_quality > 0 else None
+                    mtype, msg = encode.image(w, t, cal.frame_id, pix, compression=compression, quality=config.camera.jpeg_quality)
+                    suffix = "/image_raw/compressed" if compression else "/image_raw"
+                    w.write(f"/stereo/{side}{suffix}", mtype, t_rec, msg)
+                    w.write(f"/stereo/{side}/camera_info", "sensor_msgs/msg/CameraInfo", t_rec, encode.camera_info(w, t, cal))
+    times = np.unique(np.concatenate([nav.t, streams["sonar"], streams.get("image", np.zeros(0))]))
+    return times
+
+
+def _write_ping(w: LogWriter, config: SimConfig, ping, angles: np.ndarray, sonar_dirs: np.ndarray, t_rec: float) -> None:
+    valid = np.isfinite(ping.ranges) & ~ping.flagged
+    if config.mbes.message is SonarMessage.LASERSCAN:
+        dirs = sonar_dirs @ _LASER_TO_SONAR  # the same beams expressed in the laser's x–y frame
+    else:
+        dirs = sonar_dirs
+    record = SonarPing(t=ping.t, frame_id="mbes", directions=dirs, ranges=ping.ranges, intensities=ping.intensities,
+                       valid=valid, angles=angles, time_offsets=np.nan_to_num(ping.twtt), max_range=config.mbes.max_range)
+    if config.mbes.message is SonarMessage.DETECTIONS:
+        msgtype, msg = "marine_acoustic_msgs/msg/SonarDetections", encode.sonar_detections(w, record, tx_angles=np.zeros(len(angles)))
+    elif config.mbes.message is SonarMessage.LASERSCAN:
+        msgtype, msg = "sensor_msgs/msg/LaserScan", encode.laser_scan(w, record)
+    else:
+        msgtype, msg = "sensor_msgs/msg/PointCloud2", encode.point_cloud2(w, record)
+    w.write("/mbes/detections" if config.mbes.message is SonarMessage.DETECTIONS else "/mbes/points", msgtype, t_rec, msg)
+
+
+def _write_truth(folder: Path, scene: Scene, traj, times: np.ndarray) -> None:
+    folder.mkdir()
+    pos, quat, _ = truth_track(traj).interpolate(times)
+    with (folder / "trajectory.csv").open("w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["t", "x", "y", "z", "qx", "qy", "qz", "qw"])
+        for row in np.column_stack([times, pos, quat]):
+            writer.writerow([f"{v:.6f}" if k == 0 else f"{v:.9f}" for k, v in enumerate(row)])
+    o3d.io.write_triangle_mesh(str(folder / "scene.ply"), scene.mesh(), write_ascii=False)
+    objects = []
+    for obj in scene.objects:
+        mesh = obj.world_mesh()
+        o3d.io.write_triangle_mesh(str(folder / f"object_{obj.id}.ply"), mesh, write_ascii=False)
+        v = np.asarray(mesh.vertices)
+        lo, hi = v.min(0), v.max(0)
+        objects.append({
+            "id": obj.id, "type": obj.kind, "position": obj.position, "orientation": obj.orientation(),
+            "yaw_deg": float(np.rad2deg(obj.yaw)), "centroid": (lo + hi) / 2, "bbox_min": lo, "bbox_max": hi,
+            "height": obj.height(),
+            "cp_sets": {k: {str(n): p for n, p in pts.items()} for k, pts in obj.cp_sets.items()},
+            "cp_sets_world": {k: {str(n): obj.to_world(np.array([p]))[0] for n, p in pts.items()} for k, pts in obj.cp_sets.items()},
+        })
+    (folder / "objects.json").write_text(dumps({"frame": WORLD, "objects": objects}))
+
+
+def _write_objects(path: Path, scene: Scene, config: SimConfig) -> None:
+    """The a-priori object database: true CP geometry, object poses perturbed as a real database's are."""
+    rng = np.random.default_rng(config.seed + 6000)
+    items = []
+    for obj in scene.objects:
+        err = np.array([*rng.normal(0, config.object_position_sigma, 2), rng.normal(0, config.object_depth_sigma)])
+        yaw = obj.yaw + np.deg2rad(rng.normal(0, config.object_yaw_sigma_deg))
+        q = matrix_to_quat(np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1.0]]))
+        items.append({
+            "id": obj.id, "type": obj.kind,
+            "position": [round(float(v), 4) for v in obj.position + err],
+            "orientation": [round(float(v), 6) for v in q],
+            "position_sigma": config.object_position_sigma, "depth_sigma": config.object_depth_sigma,
+            "yaw_sigma_deg": config.object_yaw_sigma_deg,
+            "cp_sets": [{"id": k, "points": {int(n): [round(float(c), 4) for c in p] for n, p in pts.items()}}
+                        for k, pts in obj.cp_sets.items()],
+            "targets": obj.targets,
+        })
+    path.write_text(yaml.safe_dump({"frame": WORLD, "objects": items}, sort_keys=False))
