@@ -1,0 +1,315 @@
+"""A sparse, chunked log-odds voxel map with exact 3D ray traversal (Amanatides–Woo), compiled with numba.
+
+Space is cut into blocks of 16³ voxels on the global grid floor(p / resolution) (the grid OctoMap uses).
+Blocks live in a pool indexed by an open-addressing hash table, so memory follows the observed volume.
+Each voxel holds its log-odds and the id of the last scan that updated it. Updates follow OctoMap's
+insertPointCloud: per scan, every voxel holding a return is updated once as a hit, and every other voxel any
+beam of the scan crossed is updated once as a miss. Re-running a partly applied scan changes nothing, which
+lets the kernel stop when the pool is full and resume after it has grown.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+BLOCK_BITS = 4
+BLOCK = 1 << BLOCK_BITS  # voxels per block edge
+BLOCK_VOXELS = BLOCK ** 3
+_OFF = 1 << 20  # block coordinates are packed as 21-bit unsigned fields
+_EMPTY = np.int64(-1)
+
+
+def logodds(p: float) -> float:
+    return float(np.log(p / (1.0 - p)))
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """Log-odds increments and clamping bounds of the Bayesian update."""
+
+    hit: float
+    miss: float
+    lo: float
+    hi: float
+
+    @classmethod
+    def from_probabilities(cls, p_hit: float, p_miss: float, clamp_min: float, clamp_max: float) -> SensorModel:
+        return cls(logodds(p_hit), logodds(p_miss), logodds(clamp_min), logodds(clamp_max))
+
+
+@numba.njit(cache=True, inline="always")
+def _pack(bx: int, by: int, bz: int) -> int:
+    return ((bx + _OFF) << 42) | ((by + _OFF) << 21) | (bz + _OFF)
+
+
+@numba.njit(cache=True, inline="always")
+def _slot(key: int, mask: int) -> int:
+    return ((key * 0x9E3779B97F4A7C15) >> 17) & mask
+
+
+@numba.njit(cache=True)
+def _find(keys: np.ndarray, vals: np.ndarray, key: int) -> int:
+    mask = keys.shape[0] - 1
+    s = _slot(key, mask)
+    while True:
+        k = keys[s]
+        if k == key:
+            return vals[s]
+        if k == -1:
+            return -1
+        s = (s + 1) & mask
+
+
+@numba.njit(cache=True)
+def _insert(keys: np.ndarray, vals: np.ndarray, key: int, val: int) -> None:
+    mask = keys.shape[0] - 1
+    s = _slot(key, mask)
+    while keys[s] != -1:
+        s = (s + 1) & mask
+    keys[s] = key
+    vals[s] = val
+
+
+@numba.njit(cache=True)
+def _block_of(vx: int, vy: int, vz: int, keys, vals, block_keys, state) -> int:
+    """Pool index of the block holding the voxel, allocating it; −1 when the pool or table is full."""
+    bx, by, bz = vx >> BLOCK_BITS, vy >> BLOCK_BITS, vz >> BLOCK_BITS
+    key = _pack(bx, by, bz)
+    b = _find(keys, vals, key)
+    if b >= 0:
+        return b
+    n = state[0]
+    if n >= block_keys.shape[0] or 2 * (n + 1) > keys.shape[0]:
+        return -1
+    _insert(keys, vals, key, n)
+    block_keys[n, 0] = bx
+    block_keys[n, 1] = by
+    block_keys[n, 2] = bz
+    state[0] = n + 1
+    return n
+
+
+def _spread(v: int) -> int:
+    """Bits of v moved to every third position (Morton interleave)."""
+    return sum(((v >> i) & 1) << (3 * i) for i in range(BLOCK_BITS))
+
+
+# Voxels are stored in Morton (Z-) order inside a block: a 64-byte cache line then holds a 2 × 2 × 1 brick
+# instead of a 1-voxel-wide row, which halves the cache misses of rays and of consecutive pings.
+_MORTON = np.array([[_spread(v) << a for v in range(BLOCK)] for a in (2, 1, 0)], np.int64)
+_UNMORTON = np.array([[(i >> (3 * k + (2 - a))) & 1 for a in range(3)] for i in range(BLOCK_VOXELS) for k in range(BLOCK_BITS)],
+                     np.int64).reshape(BLOCK_VOXELS, BLOCK_BITS, 3)
+_UNMORTON = (_UNMORTON << np.arange(BLOCK_BITS)[None, :, None]).sum(axis=1)  # (4096, 3): local x, y, z
+
+
+@numba.njit(cache=True, inline="always")
+def _local(vx: int, vy: int, vz: int) -> int:
+    m = BLOCK - 1
+    return _MORTON[0, vx & m] | _MORTON[1, vy & m] | _MORTON[2, vz & m]
+
+
+@numba.njit(cache=True, inline="always")
+def _update(b: int, li: int, scan: int, delta: float, lo: float, hi: float, logodds, stamps) -> None:
+    # branch-free: a voxel already updated in this scan gets +0 (a data-dependent branch here costs 3×)
+    fresh = stamps[b, li, 1] != scan
+    stamps[b, li, 1] = scan
+    v = logodds[b, li, 0] + (delta if fresh else 0.0)
+    logodds[b, li, 0] = min(max(v, lo), hi)
+
+
+@numba.njit(cache=True)
+def _integrate(origins, ends, hits, scan_starts, first_scan, scan_id0, inv_res, l_hit, l_miss, lo, hi,
+               keys, vals, block_keys, logodds, stamps, state) -> int:
+    """Apply scans first_scan.. (rays scan_starts[s]:scan_starts[s+1]); returns the scan it stopped at."""
+    n_scans = scan_starts.shape[0] - 1
+    for s in range(first_scan, n_scans):
+        scan = scan_id0 + s
+        r0, r1 = scan_starts[s], scan_starts[s + 1]
+        # hits first, so a voxel holding a return in this scan is never also cleared by it
+        for r in range(r0, r1):
+            if not hits[r]:
+                continue
+            ex = int(np.floor(ends[r, 0] * inv_res))
+            ey = int(np.floor(ends[r, 1] * inv_res))
+            ez = int(np.floor(ends[r, 2] * inv_res))
+            b = _block_of(ex, ey, ez, keys, vals, block_keys, state)
+            if b < 0:
+                return s
+            _update(b, _local(ex, ey, ez), scan, l_hit, lo, hi, logodds, stamps)
+        for r in range(r0, r1):
+            ox, oy, oz = origins[r, 0] * inv_res, origins[r, 1] * inv_res, origins[r, 2] * inv_res
+            dx, dy, dz = ends[r, 0] * inv_res - ox, ends[r, 1] * inv_res - oy, ends[r, 2] * inv_res - oz
+            vx, vy, vz = int(np.floor(ox)), int(np.floor(oy)), int(np.floor(oz))
+            ex = int(np.floor(ends[r, 0] * inv_res))
+            ey = int(np.floor(ends[r, 1] * inv_res))
+            ez = int(np.floor(ends[r, 2] * inv_res))
+            sx = 1 if dx > 0 else -1
+            sy = 1 if dy > 0 else -1
+            sz = 1 if dz > 0 else -1
+            inf = 1e30
+            tdx = abs(1.0 / dx) if dx != 0 else inf
+            tdy = abs(1.0 / dy) if dy != 0 else inf
+            tdz = abs(1.0 / dz) if dz != 0 else inf
+            tmx = ((vx + 1 - ox) if dx > 0 else (ox - vx)) * tdx if dx != 0 else inf
+            tmy = ((vy + 1 - oy) if dy > 0 else (oy - vy)) * tdy if dy != 0 else inf
+            tmz = ((vz + 1 - oz) if dz > 0 else (oz - vz)) * tdz if dz != 0 else inf
+            steps = abs(ex - vx) + abs(ey - vy) + abs(ez - vz)
+            cb = -1
+            cbx = cby = cbz = -(1 << 40)
+            for _ in range(steps):
+                bx, by, bz = vx >> BLOCK_BITS, vy >> BLOCK_BITS, vz >> BLOCK_BITS
+                if bx != cbx or by != cby or bz != cbz:
+                    cb = _block_of(vx, vy, vz, keys, vals, block_keys, state)
+                    if cb < 0:
+                        return s
+                    cbx, cby, cbz = bx, by, bz
+                _update(cb, _local(vx, vy, vz), scan, l_miss, lo, hi, logodds, stamps)
+                if tmx < tmy:
+                    if tmx < tmz:
+                        vx += sx
+                        tmx += tdx
+                    else:
+                        vz += sz
+                        tmz += tdz
+                elif tmy < tmz:
+                    vy += sy
+                    tmy += tdy
+                else:
+                    vz += sz
+                    tmz += tdz
+            if not hits[r]:  # a clearing beam with no return also clears its last voxel
+                b = _block_of(ex, ey, ez, keys, vals, block_keys, state)
+                if b < 0:
+                    return s
+                _update(b, _local(ex, ey, ez), scan, l_miss, lo, hi, logodds, stamps)
+    return n_scans
+
+
+@numba.njit(cache=True)
+def _rehash(block_keys, n, capacity):
+    keys = np.full(capacity, -1, np.int64)
+    vals = np.empty(capacity, np.int64)
+    for i in range(n):
+        _insert(keys, vals, _pack(block_keys[i, 0], block_keys[i, 1], block_keys[i, 2]), i)
+    return keys, vals
+
+
+def traverse(origin: np.ndarray, end: np.ndarray, resolution: float) -> np.ndarray:
+    """Voxels (K, 3) a segment crosses, in order, the end voxel last (the map's traversal, one ray)."""
+    vm = VoxelMap(resolution, SensorModel(0.0, -1.0, -10.0, 10.0), initial_blocks=8)
+    vm.integrate(np.asarray(origin, float)[None], np.asarray(end, float)[None], np.array([False]), np.array([0, 1]))
+    ijk, _ = vm.known_voxels()
+    return ijk
+
+
+class VoxelMap:
+    """The sparse log-odds map. ``integrate`` takes world-frame rays grouped in scans (pings).
+
+    ``cells[b, i]`` holds voxel i of pool block b as two 32-bit words: the log-odds (float32 bits) and the id of
+    the last scan that touched it (0 = never observed), side by side so that an update touches one cache line.
+    """
+
+    def __init__(self, resolution: float, model: SensorModel, *, initial_blocks: int = 1024) -> None:
+        self.resolution = float(resolution)
+        self.model = model
+        self._n = np.zeros(1, np.int64)
+        self.block_keys = np.zeros((initial_blocks, 3), np.int64)
+        self.cells = np.zeros((initial_blocks, BLOCK_VOXELS, 2), np.uint32)
+        self._keys = np.full(4 * initial_blocks, -1, np.int64)
+        self._vals = np.empty(4 * initial_blocks, np.int64)
+        self.scans = 0
+        self.rays = 0
+
+    @property
+    def block_count(self) -> int:
+        return int(self._n[0])
+
+    @property
+    def nbytes(self) -> int:
+        return self.block_keys.nbytes + self.cells.nbytes + self._keys.nbytes + self._vals.nbytes
+
+    def _grow(self) -> None:
+        n = self.block_count
+        cap = 2 * self.block_keys.shape[0]
+        for name in ("block_keys", "cells"):
+            old = getattr(self, name)
+            new = np.zeros((cap,) + old.shape[1:], old.dtype)
+            new[:n] = old[:n]
+            setattr(self, name, new)
+        self._keys, self._vals = _rehash(self.block_keys, n, 4 * cap)
+
+    def integrate(self, origins: np.ndarray, ends: np.ndarray, hits: np.ndarray, scan_starts: np.ndarray) -> None:
+        """Rays origins[i] → ends[i] (world, m); hits[i]: the end holds a return (else the whole ray clears).
+        scan_starts: (S + 1,) offsets of each scan's rays."""
+        origins = np.ascontiguousarray(origins, np.float64)
+        ends = np.ascontiguousarray(ends, np.float64)
+        hits = np.ascontiguousarray(hits, np.bool_)
+        scan_starts = np.ascontiguousarray(scan_starts, np.int64)
+        m = self.model
+        s = 0
+        n_scans = len(scan_starts) - 1
+        if self.scans + n_scans >= 2 ** 32 - 1:
+            raise OverflowError("more than 2³² scans in one map")
+        while True:
+            s = _integrate(origins, ends, hits, scan_starts, s, self.scans + 1, 1.0 / self.resolution, m.hit, m.miss,
+                           m.lo, m.hi, self._keys, self._vals, self.block_keys, self.cells.view(np.float32),
+                           self.cells, self._n)
+            if s >= n_scans:
+                break
+            self._grow()
+        self.scans += n_scans
+        self.rays += int(scan_starts[-1] - scan_starts[0])
+
+    def blocks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(block coordinates (B, 3), log-odds (B, 16, 16, 16) float32, observed mask (B, 16, 16, 16))."""
+        n = self.block_count
+        cells = self.cells[:n]
+        grid = np.zeros((n, BLOCK, BLOCK, BLOCK, 2), np.uint32)
+        grid[:, _UNMORTON[:, 0], _UNMORTON[:, 1], _UNMORTON[:, 2]] = cells
+        return self.block_keys[:n].copy(), grid[..., 0].view(np.float32).copy(), grid[..., 1] != 0
+
+    def known_voxels(self) -> tuple[np.ndarray, np.ndarray]:
+        """(ijk (N, 3) int64 voxel indices, log-odds (N,)) of every voxel any beam observed."""
+        n = self.block_count
+        b, li = np.nonzero(self.cells[:n, :, 1])
+        ijk = self.block_keys[b] * BLOCK + _UNMORTON[li]
+        return ijk, self.cells[:n].view(np.float32)[b, li, 0]
+
+    def centers(self, ijk: np.ndarray) -> np.ndarray:
+        return (np.asarray(ijk) + 0.5) * self.resolution
+
+    def lookup(self, ijk: np.ndarray) -> np.ndarray:
+        """Log-odds at voxels (N, 3); NaN where unknown."""
+        ijk = np.ascontiguousarray(np.asarray(ijk, np.int64).reshape(-1, 3))
+        return _lookup(ijk, self._keys, self._vals, self.cells.view(np.float32), self.cells)
+
+    @classmethod
+    def from_blocks(cls, resolution: float, model: SensorModel, block_keys: np.ndarray, logodds: np.ndarray,
+                    known: np.ndarray) -> VoxelMap:
+        """Rebuild a map from saved blocks (the inverse of ``blocks``)."""
+        n = len(block_keys)
+        vm = cls(resolution, model, initial_blocks=max(8, n))
+        vm.block_keys[:n] = block_keys
+        u = _UNMORTON
+        vm.cells[:n, :, 0] = np.ascontiguousarray(logodds, np.float32).view(np.uint32)[:, u[:, 0], u[:, 1], u[:, 2]]
+        vm.cells[:n, :, 1] = known[:, u[:, 0], u[:, 1], u[:, 2]]
+        vm._n[0] = n
+        vm._keys, vm._vals = _rehash(vm.block_keys, n, vm._keys.shape[0])
+        vm.scans = 1
+        return vm
+
+
+@numba.njit(cache=True)
+def _lookup(ijk, keys, vals, logodds, stamps):
+    out = np.full(ijk.shape[0], np.nan, np.float32)
+    for i in range(ijk.shape[0]):
+        vx, vy, vz = ijk[i, 0], ijk[i, 1], ijk[i, 2]
+        b = _find(keys, vals, _pack(vx >> BLOCK_BITS, vy >> BLOCK_BITS, vz >> BLOCK_BITS))
+        if b >= 0:
+            li = _local(vx, vy, vz)
+            if stamps[b, li, 1] != 0:
+                out[i] = logodds[b, li, 0]
+    return out
