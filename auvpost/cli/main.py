@@ -127,5 +127,41 @@ def simulate(
     typer.echo(str(path))
 
 
+@app.command("map")
+@guarded
+def map_(
+    dive: Annotated[Path, typer.Argument(metavar="INPUT", help="A dive folder or a log.")],
+    out: Annotated[Path, typer.Option("--out", help="The workspace folder.")],
+    resolution: Annotated[Optional[float], typer.Option(help="Voxel edge, m (default 0.1).")] = None,
+    objects: Annotated[Optional[Path], typer.Option(help="objects.yaml to match detections against.")] = None,
+    static_pose: Annotated[Optional[str], typer.Option(help="Fixed sonar pose 'x y z qx qy qz qw' (tank, tripod).")] = None,
+    nav_sigma: Annotated[Optional[float], typer.Option(help="σ (m) of the information map; default from the nav.")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Redo the step even if it is up to date.")] = False,
+    nav_topic: TopicOpt = None, sonar_topic: TopicOpt = None,
+    config: ConfigOpt = None,
+) -> None:
+    """Occupancy voxel map from the MBES, elevation and information maps, and the objects found in them."""
+    from auvpost.config import load_config
+    from auvpost.io.dive import DiveInput
+    from auvpost.io.workspace import Workspace
+    from auvpost.mapping.action import run
+
+    overrides = _read_overrides(nav_topic, sonar_topic, None, None)
+    mapping: dict = {k: v for k, v in {"resolution": resolution, "nav_sigma": nav_sigma}.items() if v is not None}
+    if static_pose:
+        try:
+            mapping["static_pose"] = [float(v) for v in static_pose.replace(",", " ").split()]
+        except ValueError:
+            raise typer.BadParameter("expected 7 numbers", param_hint="--static-pose") from None
+        if len(mapping["static_pose"]) != 7:
+            raise typer.BadParameter("expected 7 numbers: x y z qx qy qz qw", param_hint="--static-pose")
+    if mapping:
+        overrides["map"] = mapping
+    source = DiveInput.resolve(dive, objects=objects)
+    cfg = load_config(dive_dir=source.folder, config_file=config, overrides=overrides)
+    result = run(source, Workspace(out), cfg, force=force)
+    typer.echo(f"{result.directory} ({'up to date, skipped' if result.skipped else f'{result.seconds:.1f} s'})")
+
+
 def main() -> None:
     app()

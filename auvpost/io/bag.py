@@ -44,6 +44,7 @@ class ReadOptions:
     sonar_max_range: float = 200.0  # m: returns beyond are invalid
     max_nav_gap: float = 2.0  # s: longest navigation gap an interpolation may bridge
     stereo_tolerance: float = 0.005  # s: largest left/right stamp difference of a stereo pair
+    body_frame: str = "base_link"  # the frame the navigation poses are of (REP-105)
     topics: TopicSelection = field(default_factory=TopicSelection)
 
 

@@ -103,6 +103,8 @@ _MORTON = np.array([[_spread(v) << a for v in range(BLOCK)] for a in (2, 1, 0)],
 _UNMORTON = np.array([[(i >> (3 * k + (2 - a))) & 1 for a in range(3)] for i in range(BLOCK_VOXELS) for k in range(BLOCK_BITS)],
                      np.int64).reshape(BLOCK_VOXELS, BLOCK_BITS, 3)
 _UNMORTON = (_UNMORTON << np.arange(BLOCK_BITS)[None, :, None]).sum(axis=1)  # (4096, 3): local x, y, z
+_XYZ_TO_MORTON = np.empty(BLOCK_VOXELS, np.int64)  # [x·256 + y·16 + z] → Morton index
+_XYZ_TO_MORTON[_UNMORTON[:, 0] * BLOCK * BLOCK + _UNMORTON[:, 1] * BLOCK + _UNMORTON[:, 2]] = np.arange(BLOCK_VOXELS)
 
 
 @numba.njit(cache=True, inline="always")
@@ -264,19 +266,16 @@ class VoxelMap:
         self.rays += int(scan_starts[-1] - scan_starts[0])
 
     def blocks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(block coordinates (B, 3), log-odds (B, 16, 16, 16) float32, observed mask (B, 16, 16, 16))."""
+        """(block coordinates (B, 3), log-odds (B, 16, 16, 16) float32 indexed [x, y, z], observed mask)."""
         n = self.block_count
-        cells = self.cells[:n]
-        grid = np.zeros((n, BLOCK, BLOCK, BLOCK, 2), np.uint32)
-        grid[:, _UNMORTON[:, 0], _UNMORTON[:, 1], _UNMORTON[:, 2]] = cells
-        return self.block_keys[:n].copy(), grid[..., 0].view(np.float32).copy(), grid[..., 1] != 0
+        words = self.cells[:n][:, _XYZ_TO_MORTON]
+        shape = (n, BLOCK, BLOCK, BLOCK)
+        return (self.block_keys[:n].copy(), np.ascontiguousarray(words[:, :, 0]).view(np.float32).reshape(shape),
+                (words[:, :, 1] != 0).reshape(shape))
 
     def known_voxels(self) -> tuple[np.ndarray, np.ndarray]:
-        """(ijk (N, 3) int64 voxel indices, log-odds (N,)) of every voxel any beam observed."""
-        n = self.block_count
-        b, li = np.nonzero(self.cells[:n, :, 1])
-        ijk = self.block_keys[b] * BLOCK + _UNMORTON[li]
-        return ijk, self.cells[:n].view(np.float32)[b, li, 0]
+        """(ijk (N, 3) int64 voxel indices, log-odds (N,) float32) of every voxel any beam observed."""
+        return _known(self.block_keys, self.cells.view(np.float32), self.cells, self.block_count, _UNMORTON)
 
     def centers(self, ijk: np.ndarray) -> np.ndarray:
         return (np.asarray(ijk) + 0.5) * self.resolution
@@ -294,8 +293,9 @@ class VoxelMap:
         vm = cls(resolution, model, initial_blocks=max(8, n))
         vm.block_keys[:n] = block_keys
         u = _UNMORTON
-        vm.cells[:n, :, 0] = np.ascontiguousarray(logodds, np.float32).view(np.uint32)[:, u[:, 0], u[:, 1], u[:, 2]]
-        vm.cells[:n, :, 1] = known[:, u[:, 0], u[:, 1], u[:, 2]]
+        flat = u[:, 0] * BLOCK * BLOCK + u[:, 1] * BLOCK + u[:, 2]  # Morton index → [x, y, z] index
+        vm.cells[:n, :, 0] = np.ascontiguousarray(logodds, np.float32).view(np.uint32).reshape(n, -1)[:, flat]
+        vm.cells[:n, :, 1] = known.reshape(n, -1)[:, flat]
         vm._n[0] = n
         vm._keys, vm._vals = _rehash(vm.block_keys, n, vm._keys.shape[0])
         vm.scans = 1
@@ -313,3 +313,23 @@ def _lookup(ijk, keys, vals, logodds, stamps):
             if stamps[b, li, 1] != 0:
                 out[i] = logodds[b, li, 0]
     return out
+
+
+@numba.njit(cache=True)
+def _known(block_keys, logodds, stamps, n, unmorton):
+    count = 0
+    for b in range(n):
+        for i in range(BLOCK_VOXELS):
+            if stamps[b, i, 1] != 0:
+                count += 1
+    ijk = np.empty((count, 3), np.int64)
+    lo = np.empty(count, np.float32)
+    c = 0
+    for b in range(n):
+        for i in range(BLOCK_VOXELS):
+            if stamps[b, i, 1] != 0:
+                for a in range(3):
+                    ijk[c, a] = block_keys[b, a] * BLOCK + unmorton[i, a]
+                lo[c] = logodds[b, i, 0]
+                c += 1
+    return ijk, lo

@@ -1,0 +1,163 @@
+"""File exports in the formats users of this field expect: PLY points, GeoTIFF grids, PNG previews, OctoMap .bt."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numba
+import numpy as np
+import tifffile
+
+from auvpost.io.workspace import atomic_path
+
+
+def write_ply_points(path: Path, xyz: np.ndarray, fields: dict[str, np.ndarray] | None = None) -> None:
+    """Binary little-endian PLY of points with float32 x, y, z and extra float32 scalar fields."""
+    fields = fields or {}
+    names = ["x", "y", "z", *fields]
+    data = np.empty(len(xyz), dtype=[(n, "<f4") for n in names])
+    data["x"], data["y"], data["z"] = np.asarray(xyz).T
+    for n, v in fields.items():
+        data[n] = v
+    header = "ply\nformat binary_little_endian 1.0\n" + f"element vertex {len(xyz)}\n"
+    header += "".join(f"property float {n}\n" for n in names) + "end_header\n"
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        fh.write(header.encode())
+        fh.write(data.tobytes())
+
+
+def write_geotiff(path: Path, grid: np.ndarray, *, x0: float, y0: float, resolution: float, description: str,
+                  frame: str) -> None:
+    """Float32 GeoTIFF of a grid whose row 0 is the southern edge (y0) and column 0 the western (x0).
+
+    The grid is in a local ENU frame (no EPSG code): the GeoKeys declare a user-defined projected system and
+    name the frame in the citation; NaN is the no-data value (GDAL_NODATA tag).
+    """
+    rows = grid.shape[0]
+    north_up = np.ascontiguousarray(grid[::-1].astype(np.float32))
+    tie = (0.0, 0.0, 0.0, float(x0), float(y0 + rows * resolution), 0.0)
+    citation = f"auvpost local ENU frame '{frame}' (metres)"
+    geokeys = (1, 1, 0, 4,
+               1024, 0, 1, 1,  # GTModelType: projected
+               1025, 0, 1, 1,  # GTRasterType: pixel is area
+               1026, 34737, len(citation) + 1, 0,  # GTCitation
+               3072, 0, 1, 32767)  # ProjectedCSType: user-defined
+    extratags = [
+        (33550, "d", 3, (resolution, resolution, 0.0), False),
+        (33922, "d", 6, tie, False),
+        (34735, "H", len(geokeys), geokeys, False),
+        (34737, "s", 0, citation + "|", False),
+        (42113, "s", 0, "nan", False),
+    ]
+    with atomic_path(path) as tmp:
+        tifffile.imwrite(tmp, north_up, description=description, extratags=extratags, photometric="minisblack")
+
+
+def write_png_preview(path: Path, grid: np.ndarray, *, boxes: list[tuple[int, int, int, int]] = (),
+                      labels: list[str] = ()) -> None:
+    """Colour-mapped PNG of a grid (north up), no-data black, with boxes (col0, row0, col1, row1; row 0 south)."""
+    valid = np.isfinite(grid)
+    lo, hi = (np.percentile(grid[valid], [1, 99]) if valid.any() else (0.0, 1.0))
+    scaled = np.zeros(grid.shape, np.uint8)
+    scaled[valid] = np.clip((grid[valid] - lo) / max(hi - lo, 1e-9) * 255, 0, 255).astype(np.uint8)
+    img = cv2.applyColorMap(scaled, cv2.COLORMAP_VIRIDIS)
+    img[~valid] = 0
+    rows = grid.shape[0]
+    img = np.ascontiguousarray(img[::-1])
+    for (c0, r0, c1, r1), label in zip(boxes, list(labels) + [""] * len(boxes)):
+        cv2.rectangle(img, (int(c0), rows - 1 - int(r1)), (int(c1), rows - 1 - int(r0)), (0, 0, 255), 2)
+        if label:
+            cv2.putText(img, label, (int(c0), max(12, rows - 1 - int(r1) - 4)), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1)
+    with atomic_path(path) as tmp:
+        ok, buf = cv2.imencode(".png", img)
+        tmp.write_bytes(buf.tobytes())
+
+
+# ---- OctoMap binary (.bt) ------------------------------------------------------------------------------------
+
+_TREE_DEPTH = 16
+_KEY_OFFSET = 1 << 15  # OctoMap's key of coordinate 0
+_FREE, _OCCUPIED, _INNER = 1, 2, 3  # 2-bit child codes of the binary format
+
+
+@numba.njit(cache=True)
+def _morton(keys: np.ndarray) -> np.ndarray:
+    """48-bit codes whose 3-bit digits, from the top, are OctoMap's child indices (x bit 1, y bit 2, z bit 4)."""
+    out = np.zeros(keys.shape[0], np.uint64)
+    for n in range(keys.shape[0]):
+        c = 0
+        for bit in range(_TREE_DEPTH):
+            for axis in range(3):
+                c |= ((keys[n, axis] >> bit) & 1) << (3 * bit + axis)
+        out[n] = c
+    return out
+
+
+@numba.njit(cache=True)
+def _parents(codes: np.ndarray, state: np.ndarray):
+    """One level up: parent codes, their 16-bit child descriptors, and the state each parent takes upwards
+    (a parent of eight leaves of one state collapses into a leaf of that state, as OctoMap prunes)."""
+    n = codes.shape[0]
+    pcodes = np.empty(n, np.uint64)
+    desc = np.zeros(n, np.uint32)
+    count = np.zeros(n, np.int64)
+    m = -1
+    last = np.uint64(0)
+    for i in range(n):
+        p = codes[i] >> np.uint64(3)
+        if m < 0 or p != last:
+            m += 1
+            pcodes[m] = p
+            last = p
+        desc[m] |= np.uint32(state[i]) << np.uint32(2 * (codes[i] & np.uint64(7)))
+        count[m] += 1
+    m += 1
+    up = np.empty(m, np.uint8)
+    for i in range(m):
+        if count[i] == 8 and desc[i] == 0xAAAA:
+            up[i] = _OCCUPIED
+        elif count[i] == 8 and desc[i] == 0x5555:
+            up[i] = _FREE
+        else:
+            up[i] = _INNER
+    return pcodes[:m], desc[:m], up
+
+
+def octree_binary(voxel_ijk: np.ndarray, occupied: np.ndarray) -> tuple[bytes, int]:
+    """The data section of an OctoMap binary tree of the known voxels, pruned, and its node count.
+
+    Every node is two bytes of 2-bit child codes, child i in bits 2i (low) and 2i+1 (high): low only = free leaf,
+    high only = occupied leaf, both = inner node, none = unknown; nodes are written depth first with children
+    in index order, as OcTree::writeBinaryData does.
+    """
+    keys = np.ascontiguousarray(np.asarray(voxel_ijk, np.int64) + _KEY_OFFSET)
+    codes = _morton(keys)
+    order = np.argsort(codes, kind="stable")
+    codes = codes[order]
+    state = np.where(np.asarray(occupied)[order], _OCCUPIED, _FREE).astype(np.uint8)
+    ext, depth, descs = [], [], []
+    for up in range(_TREE_DEPTH):  # parents at tree depth 15 - up
+        pcodes, desc, state = _parents(codes, state)
+        inner = state == _INNER
+        ext.append(pcodes[inner] << np.uint64(3 * (up + 1)))
+        depth.append(np.full(int(inner.sum()), _TREE_DEPTH - 1 - up))
+        descs.append(desc[inner])
+        codes = pcodes
+    # depth-first pre-order = sort by the code extended to full depth, parents (shallower) first
+    ext, depth, descs = np.concatenate(ext), np.concatenate(depth), np.concatenate(descs)
+    d = descs[np.lexsort((depth, ext))]
+    out = np.empty(2 * len(d), np.uint8)
+    out[0::2] = d & 0xFF  # children 0–3
+    out[1::2] = d >> 8  # children 4–7
+    pairs = (d[:, None] >> (2 * np.arange(8, dtype=np.uint32))) & 3
+    n_leaves = int(np.count_nonzero((pairs == _FREE) | (pairs == _OCCUPIED)))
+    return out.tobytes(), len(d) + n_leaves
+
+
+def write_octomap_bt(path: Path, voxel_ijk: np.ndarray, occupied: np.ndarray, resolution: float) -> None:
+    """An OctoMap .bt file (occupied / free state per voxel) that OctoMap's own tools load."""
+    data, size = octree_binary(voxel_ijk, occupied)
+    header = f"# Octomap OcTree binary file\nid OcTree\nsize {size}\nres {resolution}\ndata\n"
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(header.encode() + data)

@@ -1,0 +1,95 @@
+"""The object database (objects.yaml): a-priori objects with their characteristic-point (CP) sets and targets.
+
+Poses are object → world (ENU, the log's world frame): a point p_obj of the object's frame sits at
+R(orientation) · p_obj + position. See docs/objects.md for the format, field by field.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from auvpost.geometry import quat_to_matrix
+from auvpost.io.errors import IngestError
+
+
+@dataclass(frozen=True)
+class Target:
+    id: str
+    position: np.ndarray  # object frame, m
+    cp_set: str
+
+
+@dataclass(frozen=True)
+class ObjectModel:
+    id: str
+    type: str
+    position: np.ndarray  # a-priori, world, m
+    orientation: np.ndarray  # x, y, z, w, object → world
+    position_sigma: float  # m, horizontal 1-σ of the a-priori position
+    cp_sets: dict[str, dict[int, np.ndarray]]  # set id → CP number → object-frame point, m
+    targets: list[Target] = field(default_factory=list)
+    mesh: str | None = None
+
+    def to_world(self, pts: np.ndarray) -> np.ndarray:
+        return np.asarray(pts, float) @ quat_to_matrix(self.orientation).T + self.position
+
+
+def _vector(value: object, n: int, where: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float) if isinstance(value, (list, tuple)) else None
+    if arr is None or arr.shape != (n,) or not np.all(np.isfinite(arr)):
+        raise IngestError(f"{where}: expected a list of {n} finite numbers, got {value!r}",
+                          hint="see docs/objects.md for the object file format")
+    return arr
+
+
+def load_objects(path: Path) -> list[ObjectModel]:
+    """Read and validate an object database; any problem is one IngestError naming the field."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as err:
+        raise IngestError(f"cannot read object file {path}: {err.strerror}") from None
+    except yaml.YAMLError as err:
+        raise IngestError(f"object file {path} is not valid YAML: {str(err).splitlines()[0]}",
+                          hint="see docs/objects.md for the format") from None
+    if not isinstance(data, dict) or not isinstance(data.get("objects"), list):
+        raise IngestError(f"object file {path} has no 'objects' list", hint="see docs/objects.md for the format")
+    models, seen = [], set()
+    for i, item in enumerate(data["objects"]):
+        where = f"{path.name}: objects[{i}]"
+        if not isinstance(item, dict) or "id" not in item:
+            raise IngestError(f"{where} has no 'id'", hint="see docs/objects.md for the format")
+        oid = str(item["id"])
+        if oid in seen:
+            raise IngestError(f"{where}: duplicate object id '{oid}'")
+        seen.add(oid)
+        where = f"{path.name}: object '{oid}'"
+        q = _vector(item.get("orientation", [0, 0, 0, 1]), 4, f"{where}.orientation")
+        if abs(np.linalg.norm(q) - 1.0) > 1e-3:
+            raise IngestError(f"{where}.orientation is not a unit quaternion (norm {np.linalg.norm(q):.4f})")
+        cp_sets: dict[str, dict[int, np.ndarray]] = {}
+        for j, cps in enumerate(item.get("cp_sets") or []):
+            if not isinstance(cps, dict) or not isinstance(cps.get("points"), dict) or "id" not in cps:
+                raise IngestError(f"{where}.cp_sets[{j}] needs 'id' and a 'points' mapping")
+            pts = {int(n): _vector(p, 3, f"{where}.cp_sets[{cps['id']}].points[{n}]") for n, p in cps["points"].items()}
+            if len(pts) < 3:
+                raise IngestError(f"{where}.cp_sets[{cps['id']}] has {len(pts)} points; referencing needs at least 3")
+            cp_sets[str(cps["id"])] = pts
+        targets = []
+        for j, t in enumerate(item.get("targets") or []):
+            if not isinstance(t, dict) or "id" not in t:
+                raise IngestError(f"{where}.targets[{j}] has no 'id'")
+            cp = str(t.get("cp_set", next(iter(cp_sets), "")))
+            if cp_sets and cp not in cp_sets:
+                raise IngestError(f"{where}.targets[{t['id']}] links to unknown CP set '{cp}'")
+            targets.append(Target(str(t["id"]), _vector(t.get("position"), 3, f"{where}.targets[{t['id']}].position"), cp))
+        models.append(ObjectModel(
+            id=oid, type=str(item.get("type", "object")), position=_vector(item.get("position"), 3, f"{where}.position"),
+            orientation=q / np.linalg.norm(q), position_sigma=float(item.get("position_sigma", 1.0)),
+            cp_sets=cp_sets, targets=targets, mesh=item.get("mesh"),
+        ))
+    return models

@@ -1,0 +1,112 @@
+"""`auvpost map`: rebuild the occupancy, elevation and information maps of a dive and detect its objects."""
+
+from __future__ import annotations
+
+import resource
+import time
+from pathlib import Path
+
+import numpy as np
+
+from auvpost.config import Config, as_dict
+from auvpost.io.bag import DiveLog
+from auvpost.io.dive import DiveInput
+from auvpost.io.exports import write_geotiff, write_octomap_bt, write_ply_points, write_png_preview
+from auvpost.io.objects import load_objects
+from auvpost.io.records import Role
+from auvpost.io.workspace import StepResult, Workspace, write_json
+from auvpost.mapping.errors import MappingError
+from auvpost.mapping.rays import PoseSource, RayStats, batched, ping_rays
+from auvpost.mapping.store import save_map
+from auvpost.mapping.terrain import detect_objects, elevation_map, information_map, match_detections
+from auvpost.mapping.voxels import SensorModel, VoxelMap, logodds
+from auvpost.progress import progress
+
+STEP = "map"
+PINGS_PER_BATCH = 32
+
+
+def build_voxel_map(log: DiveLog, config: Config) -> tuple[VoxelMap, RayStats, float, str]:
+    """Integrate every sonar beam of the log; returns (map, ray statistics, navigation σ (m), world frame)."""
+    mc = config.map
+    vm = VoxelMap(mc.resolution, SensorModel.from_probabilities(mc.p_hit, mc.p_miss, mc.clamp_min, mc.clamp_max))
+    stats = RayStats()
+    track = None if mc.static_pose is not None else log.nav_track()
+    frame = "static" if track is None else (next(log.navigation(stop=None)).frame_id or "map")
+    if frame.endswith("_ned"):
+        frame = frame[:-4] + "_enu"
+    sonar_topic = log.options.topics.sonar or log.topic_for(Role.SONAR)
+    total = sum(t.count for t in log.topics() if t.name == sonar_topic)
+    tf = None if track is None else log.tf_tree()
+    poses: PoseSource | None = None
+    with progress("mapping pings", total=total) as advance:
+        for batch in batched(log.sonar(), PINGS_PER_BATCH):
+            if poses is None:
+                if mc.static_pose is not None:
+                    poses = PoseSource(track=None, static_pose=mc.static_pose)
+                else:
+                    poses = PoseSource(track=track, body_from_sensor=tf.lookup(log.options.body_frame, batch[0].frame_id))
+            rays = ping_rays(batch, poses, mc, stats)
+            if len(rays.hits):
+                vm.integrate(rays.origins, rays.ends, rays.hits, rays.scan_starts)
+            advance(len(batch))
+    if stats.hits == 0:
+        raise MappingError(f"no usable sonar returns in {log.path} ({stats.beams} beams, {stats.invalid} invalid, "
+                           f"{stats.no_navigation} without navigation)", hint="check the sonar topic, max_range and navigation")
+    sigma = mc.nav_sigma
+    if sigma is None:
+        sigma = track.position_sigma() if track is not None else float("nan")
+        if not np.isfinite(sigma):
+            sigma = mc.nav_sigma_default
+    return vm, stats, float(sigma), frame
+
+
+def run(dive: DiveInput, workspace: Workspace, config: Config, *, force: bool = False) -> StepResult:
+    """Build the map step of a dive into workspace/map/ (skipped when inputs and config are unchanged)."""
+    inputs = {"log": dive.log}
+    if dive.objects is not None:
+        inputs["objects"] = dive.objects
+    objects = load_objects(dive.objects) if dive.objects is not None else []
+    cfg = {"ingest": as_dict(config.ingest), "map": as_dict(config.map)}
+
+    def build(out: Path) -> None:
+        t0 = time.perf_counter()
+        with DiveLog(dive.log, options=config.ingest) as log:
+            vm, stats, sigma, frame = build_voxel_map(log, config)
+        t_integrate = time.perf_counter() - t0
+        mc = config.map
+        ijk, lo = vm.known_voxels()
+        occupied = lo > logodds(mc.occupied_threshold)
+        elevation = elevation_map(ijk, lo, vm.resolution, mc.elevation_threshold)
+        info = information_map(elevation, sigma)
+        detections = detect_objects(elevation, info, mc)
+        match_detections(detections, objects)
+        save_map(out / "voxels.npz", vm, frame=frame)
+        centers = vm.centers(ijk[occupied])
+        write_ply_points(out / "occupied.ply", centers, {"probability": 1.0 / (1.0 + np.exp(-lo[occupied]))})
+        write_octomap_bt(out / "map.bt", ijk, occupied, vm.resolution)
+        geo = dict(x0=elevation.x0, y0=elevation.y0, resolution=elevation.resolution, frame=frame)
+        write_geotiff(out / "elevation.tif", elevation.values, description="elevation (m, ENU z)", **geo)
+        write_geotiff(out / "information.tif", info.values, description="information I = B * G", **geo)
+        boxes = [d.pixel_box for d in detections]
+        names = [d.matched_object or d.id for d in detections]
+        write_png_preview(out / "elevation.png", elevation.values, boxes=boxes, labels=names)
+        write_png_preview(out / "information.png", info.values, boxes=boxes, labels=names)
+        dets = [d.as_dict() for d in detections]
+        write_json(out / "detections.json", {"frame": frame, "detections": dets})
+        seconds = time.perf_counter() - t0
+        write_json(out / "summary.json", {
+            "frame": frame, "resolution": vm.resolution, "rays_integrated": int(vm.rays), "pings": stats.pings,
+            "beams": stats.beams, "beams_hit": stats.hits, "beams_cleared": stats.cleared,
+            "beams_invalid": stats.invalid, "beams_beyond_max_range": stats.beyond_max_range,
+            "beams_without_navigation": stats.no_navigation, "voxels_occupied": int(occupied.sum()),
+            "voxels_free": int((~occupied).sum()), "blocks": vm.block_count, "map_memory_mb": round(vm.nbytes / 2**20, 1),
+            "nav_sigma_m": round(sigma, 4), "seconds": round(seconds, 3), "seconds_integration": round(t_integrate, 3),
+            "rays_per_second": round(vm.rays / max(t_integrate, 1e-9), 1),
+            "peak_memory_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+            "elevation_grid": {"x0": elevation.x0, "y0": elevation.y0, "resolution": elevation.resolution,
+                               "shape": list(elevation.values.shape)},
+            "detections": dets,
+        })
+
+    return workspace.run_step(STEP, inputs=inputs, config=cfg, build=build, force=force)
