@@ -1,0 +1,40 @@
+"""Shared fixtures: simulated dives built once per session in a temporary folder."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from auvpost.config import Config, overlay
+from auvpost.sim.config import SimConfig
+from auvpost.sim.dive import simulate
+
+REPO = Path(__file__).resolve().parent.parent
+SAMPLE = REPO / "sample_data" / "manifold"
+
+
+def sim_config(**values) -> SimConfig:
+    return overlay(SimConfig(), values)
+
+
+@pytest.fixture(scope="session")
+def survey_dives(tmp_path_factory) -> dict[str, Path]:
+    """One survey-only dive per scene (MBES at 5 Hz, no photo passes): what the map tests need."""
+    root = tmp_path_factory.mktemp("dives")
+    dives = {}
+    for scene in ("manifold", "flat", "breakwater"):
+        cfg = sim_config(scene=scene, seed=3, photo_passes=False, mbes={"rate": 5.0})
+        dives[scene] = simulate(cfg, root / scene)
+    return dives
+
+
+@pytest.fixture(scope="session")
+def photo_dive(tmp_path_factory) -> Path:
+    """A short dive with stereo photo passes and a small camera, for sensor checks."""
+    cfg = sim_config(scene="manifold", seed=5, mbes={"rate": 2.0}, camera={"rate": 1.0})
+    return simulate(cfg, tmp_path_factory.mktemp("photo") / "dive")
+
+
+def default_config(**sections) -> Config:
+    return overlay(Config(), sections)
