@@ -127,9 +127,11 @@ class DiveLog:
             self._reader = AnyReader([self.path], default_typestore=typestore())
             self._reader.open()
         except Exception as err:  # rosbags raises many kinds for damaged files
+            broken_defs = "md5" in str(err).lower() or "definition" in str(err).lower()
             raise IngestError(
                 f"cannot open log {self.path}: {err}".rstrip(),
-                hint="the file may be truncated or not a ROS log; re-copy it from the vehicle",
+                hint="its message definitions are missing or do not match their types; re-record or re-index it"
+                if broken_defs else "the file may be truncated or not a ROS log; re-copy it from the vehicle",
             ) from err
         self._conns = []
         for c in self._reader.connections:

@@ -67,7 +67,8 @@ class NavTrack:
         t = np.asarray(t, float)
         idx = np.clip(np.searchsorted(self.times, t, side="right"), 1, len(self.times) - 1)
         inside = (t >= self.times[0]) & (t <= self.times[-1])
-        return inside & ((self.times[idx] - self.times[idx - 1]) <= self.max_gap)
+        at_sample = self.times[idx - 1] == t
+        return inside & (at_sample | ((self.times[idx] - self.times[idx - 1]) <= self.max_gap))
 
     def interpolate(self, t: np.ndarray, *, policy: GapPolicy = GapPolicy.ERROR) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Positions (N, 3), orientations (N, 4) and the covered mask (N,) at times t (linear + slerp).

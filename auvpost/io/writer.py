@@ -66,8 +66,8 @@ class LogWriter:
         return self.store.types[msgtype](**fields)
 
     def time(self, t: float) -> object:
-        sec = int(t // 1)
-        return self.msg("builtin_interfaces/msg/Time", sec=sec, nanosec=int(round((t - sec) * 1e9)) % 1_000_000_000)
+        sec, nanosec = divmod(int(round(t * 1e9)), 1_000_000_000)
+        return self.msg("builtin_interfaces/msg/Time", sec=sec, nanosec=nanosec)
 
     def header(self, t: float, frame_id: str, seq: int = 0) -> object:
         if self.fmt is LogFormat.BAG:

@@ -1,0 +1,56 @@
+"""Small log builders and a CLI runner for the tests."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from typer.testing import CliRunner
+
+from auvpost.cli.main import app
+from auvpost.geometry import matrix_to_quat
+from auvpost.io import encode
+from auvpost.io.records import NavSample, SonarPing, Transform
+from auvpost.io.writer import LogFormat, LogWriter
+
+
+def run_cli(*args: str):
+    """Invoke auvpost in-process; returns the click Result (exit_code, stdout, stderr)."""
+    return CliRunner().invoke(app, [str(a) for a in args])
+
+
+def assert_clean_error(result, needle: str) -> None:
+    """Exit 2, one line on stderr that names the problem, no traceback."""
+    assert result.exit_code == 2, (result.exit_code, result.stdout, result.stderr)
+    lines = [line for line in result.stderr.splitlines() if line.strip() and not line.startswith("warning:")]
+    assert len(lines) == 1, result.stderr
+    assert needle.lower() in lines[0].lower(), lines[0]
+    assert "Traceback" not in result.stderr + result.stdout
+
+
+def write_survey_log(path: Path, *, fmt: LogFormat = LogFormat.MCAP, pings: int = 50, beams: int = 32,
+                     nav_times: np.ndarray | None = None, ranges: np.ndarray | None = None, with_sonar: bool = True,
+                     seabed_z: float = -10.0) -> Path:
+    """A vehicle flying east at 1 m/s, 10 m above a flat seabed (z = seabed_z), pinging straight down."""
+    nav_times = np.arange(0.0, pings / 5.0 + 1.0, 0.1) if nav_times is None else nav_times
+    with LogWriter(path, fmt) as w:
+        w.write("/tf_static", "tf2_msgs/msg/TFMessage", 0.0, encode.tf_message(
+            w, [Transform("base_link", "mbes", np.zeros(3), np.array([1.0, 0, 0, 0]))], 0.0))
+        # record times are in order even where the header stamps (nav_times) are not
+        events = [(t_rec, "nav", i) for i, t_rec in enumerate(np.sort(nav_times))]
+        if with_sonar:
+            events += [(0.5 + i / 5.0, "ping", i) for i in range(pings)]
+        for t, kind, i in sorted(events):
+            if kind == "nav":
+                stamp = float(nav_times[i])
+                s = NavSample(stamp, np.array([stamp, 0.0, 0.0]), matrix_to_quat(np.eye(3)), np.eye(6) * 0.04, "map")
+                w.write("/nav/odometry", "nav_msgs/msg/Odometry", t, encode.navigation(w, s, "nav_msgs/msg/Odometry"))
+            else:
+                ang = np.linspace(-0.8, 0.8, beams)
+                r = -seabed_z / np.cos(ang) if ranges is None else ranges[i]
+                valid = np.isfinite(r)
+                ping = SonarPing(float(t), "mbes", np.stack([np.zeros(beams), np.sin(ang), np.cos(ang)], 1), r,
+                                 np.full(beams, 100.0), valid, ang, np.zeros(beams), 100.0)
+                w.write("/mbes/detections", "marine_acoustic_msgs/msg/SonarDetections", t,
+                        encode.sonar_detections(w, ping, tx_angles=np.zeros(beams)))
+    return path
