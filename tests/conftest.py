@@ -20,11 +20,11 @@ def sim_config(**values) -> SimConfig:
 
 @pytest.fixture(scope="session")
 def survey_dives(tmp_path_factory) -> dict[str, Path]:
-    """One survey-only dive per scene (MBES at 5 Hz, no photo passes): what the map tests need."""
+    """One dive per scene: MBES at 5 Hz, a few small stereo pairs in the photo passes."""
     root = tmp_path_factory.mktemp("dives")
     dives = {}
     for scene in ("manifold", "flat", "breakwater"):
-        cfg = sim_config(scene=scene, seed=3, photo_passes=False, mbes={"rate": 5.0})
+        cfg = sim_config(scene=scene, seed=3, mbes={"rate": 5.0}, camera={"rate": 0.5, "width": 320, "height": 240})
         dives[scene] = simulate(cfg, root / scene)
     return dives
 
