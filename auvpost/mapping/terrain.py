@@ -84,45 +84,52 @@ class Detection:
 
 
 def detect_objects(elevation: Grid, info: Grid, config: MapConfig) -> list[Detection]:
-    """Connected high-information regions that stand above the surrounding seabed."""
+    """Objects: high-information regions (hysteresis: seeds above median + k·σ, grown above median + k/2·σ,
+    σ the robust spread of the map), filled, kept where they stand above the surrounding seabed."""
     res = elevation.resolution
     valid = np.isfinite(info.values)
     if valid.sum() < 10:
         return []
     vals = info.values[valid]
     med = np.median(vals)
-    mad = 1.4826 * np.median(np.abs(vals - med))
-    high = valid & (info.values > med + config.detection_k * max(mad, 1e-6))
-    high = ndimage.binary_closing(high, iterations=max(1, int(round(0.3 / res))))
-    labels, n = ndimage.label(high)
+    spread = max(1.4826 * np.median(np.abs(vals - med)), 1e-6)
+    seeds = valid & (info.values > med + config.detection_k * spread)
+    grown = valid & (info.values > med + 0.5 * config.detection_k * spread)
+    labels, _ = ndimage.label(grown)
+    keep = np.unique(labels[seeds])
+    candidate = np.isin(labels, keep[keep > 0])
+    candidate = ndimage.binary_fill_holes(ndimage.binary_closing(candidate, iterations=max(1, int(round(0.5 / res)))))
     e = _filled(elevation.values)
-    out: list[Detection] = []
     ring_cells = max(2, int(round(1.0 / res)))
-    for k, region in enumerate(ndimage.find_objects(labels), start=1):
-        mask = ndimage.binary_fill_holes(labels[region] == k)
-        full = np.zeros_like(high)
-        full[region] = mask
-        ring = ndimage.binary_dilation(full, iterations=ring_cells) & ~full & valid
+    parts, _ = ndimage.label(candidate, structure=np.ones((3, 3)))
+    out: list[Detection] = []
+    for k, region in enumerate(ndimage.find_objects(parts), start=1):
+        pad = tuple(slice(max(0, s.start - ring_cells - 1), s.stop + ring_cells + 1) for s in region)
+        mask = parts[pad] == k
+        ring = ndimage.binary_dilation(mask, iterations=ring_cells) & ~candidate[pad] & valid[pad]
         if ring.sum() < 5:
             continue
-        ground = float(np.median(e[ring]))
-        footprint = full & (e > ground + config.min_object_height / 2)
-        area = float(footprint.sum()) * res * res
-        if area < config.min_object_area:
-            continue
-        top = float(e[footprint].max())
+        ground = float(np.median(e[pad][ring]))
+        top = float(e[pad][mask].max())
         height = top - ground
-        if height < config.min_object_height:
+        # the region is the object's outline blurred by the information map's Gaussian: its centroid is
+        # unbiased, its extent is trimmed to the cells that stand above the seabed
+        raised = mask & (e[pad] > ground + config.min_object_height / 2)
+        area = float(raised.sum()) * res * res
+        if area < config.min_object_area or height < config.min_object_height:
             continue
-        rows, cols = np.nonzero(footprint)
-        x, y = elevation.cell_centers(rows, cols)
+        rows, cols = np.nonzero(mask)
+        x, y = elevation.cell_centers(rows + pad[0].start, cols + pad[1].start)
+        r_rows, r_cols = np.nonzero(raised)
+        rx, ry = elevation.cell_centers(r_rows + pad[0].start, r_cols + pad[1].start)
         out.append(Detection(
             id=f"det_{len(out) + 1}",
             centroid=np.array([x.mean(), y.mean(), ground + height / 2]),
-            bbox_min=np.array([x.min() - res / 2, y.min() - res / 2, ground]),
-            bbox_max=np.array([x.max() + res / 2, y.max() + res / 2, top]),
-            height=height, area=area, score=float(np.nanmax(info.values[full])),
-            pixel_box=(int(cols.min()), int(rows.min()), int(cols.max()), int(rows.max())),
+            bbox_min=np.array([rx.min() - res / 2, ry.min() - res / 2, ground]),
+            bbox_max=np.array([rx.max() + res / 2, ry.max() + res / 2, top]),
+            height=height, area=area, score=float(np.nanmax(info.values[pad][mask])),
+            pixel_box=(int(r_cols.min() + pad[1].start), int(r_rows.min() + pad[0].start),
+                       int(r_cols.max() + pad[1].start), int(r_rows.max() + pad[0].start)),
         ))
     return out
 

@@ -200,11 +200,16 @@ def _rehash(block_keys, n, capacity):
 
 
 def traverse(origin: np.ndarray, end: np.ndarray, resolution: float) -> np.ndarray:
-    """Voxels (K, 3) a segment crosses, in order, the end voxel last (the map's traversal, one ray)."""
+    """The voxels (K, 3) a segment crosses, as the map's traversal marks them (one ray, one scan)."""
     vm = VoxelMap(resolution, SensorModel(0.0, -1.0, -10.0, 10.0), initial_blocks=8)
     vm.integrate(np.asarray(origin, float)[None], np.asarray(end, float)[None], np.array([False]), np.array([0, 1]))
     ijk, _ = vm.known_voxels()
     return ijk
+
+
+def _table_size(blocks: int) -> int:
+    """Hash table slots for a pool of `blocks`: a power of two (slots are masked) at most half full."""
+    return 1 << max(3, int(np.ceil(np.log2(4 * blocks))))
 
 
 class VoxelMap:
@@ -220,8 +225,8 @@ class VoxelMap:
         self._n = np.zeros(1, np.int64)
         self.block_keys = np.zeros((initial_blocks, 3), np.int64)
         self.cells = np.zeros((initial_blocks, BLOCK_VOXELS, 2), np.uint32)
-        self._keys = np.full(4 * initial_blocks, -1, np.int64)
-        self._vals = np.empty(4 * initial_blocks, np.int64)
+        self._keys = np.full(_table_size(initial_blocks), -1, np.int64)
+        self._vals = np.empty(_table_size(initial_blocks), np.int64)
         self.scans = 0
         self.rays = 0
 
@@ -241,7 +246,7 @@ class VoxelMap:
             new = np.zeros((cap,) + old.shape[1:], old.dtype)
             new[:n] = old[:n]
             setattr(self, name, new)
-        self._keys, self._vals = _rehash(self.block_keys, n, 4 * cap)
+        self._keys, self._vals = _rehash(self.block_keys, n, _table_size(cap))
 
     def integrate(self, origins: np.ndarray, ends: np.ndarray, hits: np.ndarray, scan_starts: np.ndarray) -> None:
         """Rays origins[i] → ends[i] (world, m); hits[i]: the end holds a return (else the whole ray clears).

@@ -57,12 +57,12 @@ class NavConfig:
     rate: float = 10.0  # filtered navigation and dead-reckoning output
     dvl_noise: float = 0.01  # m/s σ per axis per sample
     dvl_bias: float = 0.004  # m/s σ of the constant velocity bias per axis
-    heading_noise_deg: float = 0.1
-    heading_drift_deg: float = 0.02  # random-walk σ per √s
+    heading_noise_deg: float = 0.03  # a fibre-optic-gyro INS
+    heading_drift_deg: float = 0.005  # random-walk σ per √s
     depth_noise: float = 0.05  # m σ
     depth_rate: float = 5.0
     usbl_interval: float = 5.0  # s between acoustic fixes
-    usbl_noise: float = 0.4  # m σ per horizontal axis
+    usbl_noise: float = 0.25  # m σ per horizontal axis (a mid-range USBL at 40–60 m slant range)
     imu_rate: float = 20.0
 
 

@@ -94,10 +94,18 @@ def simulate_navigation(traj: Trajectory, cfg: NavConfig, seed: int) -> NavLog:
             p = (np.eye(2) - gain) @ p
             fix += 1
         est[k], cov_xy[k] = x, p
-    z_est = -np.interp(t, depth_t, depth)
+    # depth: complementary filter, DVL vertical motion between depth samples, each sample pulling by gain α
+    alpha = 0.1
+    z_meas = -np.interp(t, depth_t, depth)
+    z_est = np.empty(len(t))
+    z_est[0] = z_meas[0]
+    for k in range(1, len(t)):
+        pred = z_est[k - 1] + step[k - 1, 2]
+        z_est[k] = pred + alpha * (z_meas[k] - pred)
+    depth_var = cfg.depth_noise ** 2 * alpha / (2 - alpha) + (cfg.dvl_noise * dt) ** 2 / alpha
     cov = np.zeros((len(t), 6, 6))
     cov[:, :2, :2] = cov_xy
-    cov[:, 2, 2] = cfg.depth_noise ** 2
+    cov[:, 2, 2] = depth_var
     cov[:, 3, 3] = cov[:, 4, 4] = np.deg2rad(0.05) ** 2
     cov[:, 5, 5] = np.deg2rad(cfg.heading_noise_deg) ** 2 + (np.deg2rad(cfg.heading_drift_deg) ** 2) * (t - t[0])
     imu_t = np.arange(traj.times[0], traj.times[-1], 1.0 / cfg.imu_rate)

@@ -206,7 +206,11 @@ class Scene:
 def _place(seabed: Seabed, oid: str, builder, xy: tuple[float, float], yaw_deg: float, footprint: float) -> SceneObject:
     x, y = xy
     ring = np.linspace(0, 2 * np.pi, 12, endpoint=False)
-    ground = seabed.height(x + footprint * np.cos(ring), y + footprint * np.sin(ring)).min()
+    # the structure has settled 5 cm into the mean seabed under its footprint: buried on the high side,
+    # standing proud on the low side, as real ones do
+    r = np.concatenate([np.zeros(1), np.full(12, footprint / 2), np.full(12, footprint)])
+    a = np.concatenate([np.zeros(1), ring, ring])
+    ground = float(seabed.height(x + r * np.cos(a), y + r * np.sin(a)).mean())
     return builder(oid, np.array([x, y, ground - 0.05]), np.deg2rad(yaw_deg))
 
 

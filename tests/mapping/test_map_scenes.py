@@ -1,0 +1,78 @@
+"""`auvpost map` on every simulated scene, against the simulator's truth."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import open3d as o3d
+import pytest
+import tifffile
+
+from tests.helpers import run_cli
+
+
+@pytest.fixture(scope="module")
+def mapped(survey_dives, tmp_path_factory):
+    out = {}
+    for scene, dive in survey_dives.items():
+        ws = tmp_path_factory.mktemp(f"ws_{scene}")
+        result = run_cli("map", dive, "--out", ws)
+        assert result.exit_code == 0, result.stderr
+        out[scene] = (dive, ws / "map")
+    return out
+
+
+@pytest.mark.parametrize("scene", ["manifold", "flat", "breakwater"])
+def test_every_object_detected_and_nothing_else(mapped, scene):
+    dive, m = mapped[scene]
+    truth = {o["id"]: o for o in json.loads((dive / "truth" / "objects.json").read_text())["objects"]}
+    summary = json.loads((m / "summary.json").read_text())
+    dets = summary["detections"]
+    matched = {d["matched_object"]: d for d in dets}
+    assert set(matched) == set(truth), dets  # every object, and no detection on bare seabed
+    assert len(dets) == len(truth)
+    for oid, d in matched.items():
+        err = np.linalg.norm(np.array(d["centroid"]) - np.array(truth[oid]["centroid"]))
+        assert err <= 0.5, (oid, d["centroid"], truth[oid]["centroid"])
+
+
+@pytest.mark.parametrize("scene", ["manifold", "flat", "breakwater"])
+def test_occupied_voxels_lie_on_the_scene(mapped, scene):
+    dive, m = mapped[scene]
+    summary = json.loads((m / "summary.json").read_text())
+    pts = np.asarray(o3d.io.read_point_cloud(str(m / "occupied.ply")).points)
+    assert len(pts) == summary["voxels_occupied"] > 1000
+    ray = o3d.t.geometry.RaycastingScene()
+    ray.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(o3d.io.read_triangle_mesh(str(dive / "truth" / "scene.ply"))))
+    dist = ray.compute_distance(o3d.core.Tensor(pts.astype(np.float32))).numpy()
+    assert np.mean(dist <= summary["resolution"]) >= 0.95
+
+
+def test_outputs_are_complete_and_readable(mapped):
+    _, m = mapped["manifold"]
+    for name in ("voxels.npz", "occupied.ply", "map.bt", "elevation.tif", "information.tif", "elevation.png",
+                 "information.png", "detections.json", "summary.json", "config.yaml", ".done.json"):
+        assert (m / name).exists(), name
+    summary = json.loads((m / "summary.json").read_text())
+    for key in ("rays_integrated", "resolution", "voxels_occupied", "voxels_free", "seconds", "peak_memory_mb"):
+        assert key in summary
+    with tifffile.TiffFile(m / "elevation.tif") as tif:
+        page = tif.pages[0]
+        assert page.tags["ModelPixelScaleTag"].value[:2] == (0.1, 0.1)
+        e = page.asarray()
+    grid = summary["elevation_grid"]
+    assert e.shape == tuple(grid["shape"])
+    assert -45 < np.nanmedian(e) < -35  # the seabed sits near z = -40 m
+
+
+def test_rerun_skips_and_force_redoes(survey_dives, tmp_path):
+    dive = survey_dives["flat"]
+    first = run_cli("map", dive, "--out", tmp_path, "--resolution", "0.25")
+    assert first.exit_code == 0 and "skipped" not in first.stdout
+    again = run_cli("map", dive, "--out", tmp_path, "--resolution", "0.25")
+    assert "skipped" in again.stdout
+    forced = run_cli("map", dive, "--out", tmp_path, "--resolution", "0.25", "--force")
+    assert "skipped" not in forced.stdout
+    before = (tmp_path / "map" / "detections.json").read_text()
+    assert json.loads(before)["detections"]  # still finds the object at 0.25 m

@@ -1,0 +1,115 @@
+"""The voxel map's algebra and traversal against hand values and a brute-force reference."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyoctomap
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from auvpost.io.exports import write_octomap_bt
+from auvpost.mapping.store import load_map, save_map
+from auvpost.mapping.voxels import SensorModel, VoxelMap, logodds, traverse
+
+OCTOMAP = SensorModel.from_probabilities(0.7, 0.4, 0.1192, 0.971)
+
+
+def brute_force_voxels(o, e, res):
+    """Every voxel whose box the segment o → e passes through with positive length (slab test)."""
+    lo = np.floor(np.minimum(o, e) / res).astype(int) - 1
+    hi = np.floor(np.maximum(o, e) / res).astype(int) + 1
+    d = e - o
+    out = set()
+    for i in range(lo[0], hi[0] + 1):
+        for j in range(lo[1], hi[1] + 1):
+            for k in range(lo[2], hi[2] + 1):
+                bmin = np.array([i, j, k]) * res
+                t0, t1 = 0.0, 1.0
+                for a in range(3):
+                    ta, tb = (bmin[a] - o[a]) / d[a], (bmin[a] + res - o[a]) / d[a]
+                    t0, t1 = max(t0, min(ta, tb)), min(t1, max(ta, tb))
+                if t1 > t0:
+                    out.add((i, j, k))
+    return out
+
+
+coord = st.floats(-5.0, 5.0, allow_nan=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.tuples(coord, coord, coord), st.tuples(coord, coord, coord), st.sampled_from([0.1, 0.25, 0.37]))
+def test_traversal_is_exact(o, e, res):
+    o, e = np.array(o), np.array(e)
+    # a ray exactly through a voxel edge or corner makes the crossed set ill-defined (ties in either method);
+    # a fixed irrational nudge keeps the rays generic, as real beams are
+    o = o + np.array([np.pi, np.e, np.sqrt(2)]) * 1e-7
+    e = e + np.array([np.sqrt(3), np.sqrt(5), np.sqrt(7)]) * 1e-7
+    got = traverse(o, e, res)
+    visited = {tuple(int(c) for c in v) for v in got}
+    assert len(visited) == len(got)  # no voxel twice
+    assert visited == brute_force_voxels(o, e, res)
+
+
+def test_log_odds_hand_values():
+    assert OCTOMAP.hit == pytest.approx(0.8473, abs=1e-4)
+    assert OCTOMAP.miss == pytest.approx(-0.4055, abs=1e-4)
+    assert (OCTOMAP.lo, OCTOMAP.hi) == (pytest.approx(-2.0, abs=1e-3), pytest.approx(3.511, abs=1e-3))  # ALGORITHMS.md §1
+    vm = VoxelMap(1.0, OCTOMAP)
+    o, e = np.array([[0.5, 0.5, 0.5]]), np.array([[3.5, 0.5, 0.5]])
+    for _ in range(2):  # two scans of one ray: voxels 0–2 missed twice, voxel 3 hit twice
+        vm.integrate(o, e, np.array([True]), np.array([0, 1]))
+    got = vm.lookup(np.array([[0, 0, 0], [2, 0, 0], [3, 0, 0], [4, 0, 0]]))
+    np.testing.assert_allclose(got[:3], [2 * OCTOMAP.miss, 2 * OCTOMAP.miss, 2 * OCTOMAP.hit], rtol=1e-6)
+    assert np.isnan(got[3])
+    for _ in range(10):  # clamping
+        vm.integrate(o, e, np.array([True]), np.array([0, 1]))
+    np.testing.assert_allclose(vm.lookup(np.array([[0, 0, 0], [3, 0, 0]])), [OCTOMAP.lo, OCTOMAP.hi], rtol=1e-6)
+    p = 1 / (1 + np.exp(-(OCTOMAP.hit + OCTOMAP.miss)))
+    assert p == pytest.approx(0.7 * 0.4 / (0.7 * 0.4 + 0.3 * 0.6))  # Bayes' rule in probability form
+
+
+def test_one_update_per_voxel_per_scan_and_hits_win():
+    vm = VoxelMap(1.0, OCTOMAP)
+    origins = np.array([[0.5, 0.5, 0.5]] * 3)
+    ends = np.array([[5.5, 0.5, 0.5], [5.6, 0.6, 0.5], [2.5, 0.5, 0.5]])  # two rays through voxel 2, one ends there
+    vm.integrate(origins, ends, np.array([True, True, True]), np.array([0, 3]))
+    got = vm.lookup(np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [5, 0, 0]]))
+    np.testing.assert_allclose(got, [OCTOMAP.miss, OCTOMAP.miss, OCTOMAP.hit, OCTOMAP.hit], rtol=1e-6)
+
+
+def test_growth_resumes_without_double_counting():
+    rng = np.random.default_rng(0)
+    o = rng.uniform(-20, 20, (3000, 3))
+    e = o + rng.normal(0, 5, (3000, 3))
+    starts = np.arange(0, 3001, 100)
+    small = VoxelMap(0.2, OCTOMAP, initial_blocks=2)
+    big = VoxelMap(0.2, OCTOMAP, initial_blocks=100_000)
+    for vm in (small, big):
+        vm.integrate(o, e, np.ones(3000, bool), starts)
+    a, b = small.known_voxels(), big.known_voxels()
+    order_a, order_b = np.lexsort(a[0].T), np.lexsort(b[0].T)
+    np.testing.assert_array_equal(a[0][order_a], b[0][order_b])
+    np.testing.assert_array_equal(a[1][order_a], b[1][order_b])
+
+
+def test_map_file_and_octomap_export_round_trip(tmp_path):
+    rng = np.random.default_rng(1)
+    vm = VoxelMap(0.1, OCTOMAP)
+    o = np.tile([0.0, 0.0, 5.0], (500, 1))
+    e = np.column_stack([rng.uniform(-3, 3, 500), rng.uniform(-3, 3, 500), np.full(500, -1.0)])
+    for _ in range(3):
+        vm.integrate(o, e, np.ones(500, bool), np.array([0, 250, 500]))
+    save_map(tmp_path / "voxels.npz", vm, frame="map")
+    back, frame = load_map(tmp_path / "voxels.npz")
+    assert frame == "map" and back.resolution == 0.1
+    ijk, lo = vm.known_voxels()
+    np.testing.assert_array_equal(back.lookup(ijk), lo)
+    occupied = lo > logodds(0.5)
+    write_octomap_bt(tmp_path / "map.bt", ijk, occupied, 0.1)
+    tree = pyoctomap.OcTree(0.1)
+    assert tree.readBinary(str(tmp_path / "map.bt"))
+    centers = vm.centers(ijk)
+    states = [tree.isNodeOccupied(tree.search(tuple(c))) for c in centers[::7]]
+    assert states == occupied[::7].tolist()
+    assert tree.search((50.0, 50.0, 50.0)) is None  # never observed: unknown in OctoMap too
