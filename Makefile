@@ -14,8 +14,11 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install -q -e '.[test,bench]'
 	touch $(STAMP)
 
+# The main job on the bundled sample dive; grows with every step auvpost gains.
 demo: $(STAMP)
-	$(BIN)/auvpost demo sample_data/manifold --out out/sample
+	$(BIN)/auvpost info sample_data/manifold
+	$(BIN)/auvpost map sample_data/manifold --out out/sample
+	@echo "outputs: out/sample/map (summary.json, elevation.png, information.png, map.bt, ...)"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -5,7 +5,7 @@ objects:
   position:
   - -1.5427
   - 1.2778
-  - -40.0163
+  - -39.9256
   orientation:
   - 0.0
   - 0.0
