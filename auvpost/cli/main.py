@@ -165,3 +165,7 @@ def map_(
 
 def main() -> None:
     app()
+
+
+if __name__ == "__main__":
+    main()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+import operator
 from enum import StrEnum
 
 import cv2
@@ -31,6 +33,9 @@ TF_TYPE = "tf2_msgs/msg/TFMessage"
 IMU_TYPE = "sensor_msgs/msg/Imu"
 DEPTH_TYPES = ("sensor_msgs/msg/FluidPressure",)
 FIX_TYPES = ("sensor_msgs/msg/NavSatFix",)
+
+
+_FLAG = operator.attrgetter("flag")
 
 
 class SonarConvention(StrEnum):
@@ -85,15 +90,24 @@ def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return v / r[:, None], r
 
 
+@functools.lru_cache(maxsize=16)
+def _beam_directions_cached(tx: bytes, rx: bytes, convention: SonarConvention) -> np.ndarray:
+    tx_a, rx_a = np.frombuffer(tx, np.float32).astype(float), np.frombuffer(rx, np.float32).astype(float)
+    ct = np.cos(tx_a)
+    d = np.stack([np.sin(tx_a), np.sin(rx_a) * ct, np.cos(rx_a) * ct], axis=1)
+    d = d[:, ::-1].copy() if convention is SonarConvention.X_BORESIGHT else d
+    d.flags.writeable = False  # shared by every ping with the same beam pattern
+    return d
+
+
 def _beam_directions(tx: np.ndarray, rx: np.ndarray, convention: SonarConvention) -> np.ndarray:
-    ct = np.cos(tx)
-    d = np.stack([np.sin(tx), np.sin(rx) * ct, np.cos(rx) * ct], axis=1)
-    return d[:, ::-1].copy() if convention is SonarConvention.X_BORESIGHT else d
+    """Unit beam vectors of (tx, rx) angles; an MBES repeats its beam pattern, so patterns are cached."""
+    return _beam_directions_cached(np.asarray(tx, np.float32).tobytes(), np.asarray(rx, np.float32).tobytes(), convention)
 
 
 def _limits(ranges: np.ndarray, max_range: float, min_range: float = 0.0) -> np.ndarray:
-    with np.errstate(invalid="ignore"):
-        return np.isfinite(ranges) & (ranges > min_range) & (ranges <= max_range)
+    """Finite and within the limits (NaN compares False, silently)."""
+    return (ranges > min_range) & (ranges <= max_range)
 
 
 def sonar(msg: object, msgtype: str, *, convention: SonarConvention, max_range: float) -> SonarPing:
@@ -120,14 +134,14 @@ def sonar(msg: object, msgtype: str, *, convention: SonarConvention, max_range: 
     elif kind == "SonarDetections":
         twtt = np.asarray(msg.two_way_travel_times, float)
         n = len(twtt)
-        ranges = twtt * msg.ping_info.sound_speed / 2.0
-        flags = np.fromiter((f.flag for f in msg.flags), np.uint8, count=len(msg.flags))
+        ranges = twtt * (msg.ping_info.sound_speed / 2.0)
+        flags = np.frombuffer(bytes(map(_FLAG, msg.flags)), np.uint8)
         if flags.size != n:
             flags = np.zeros(n, np.uint8)
-        rx = np.asarray(msg.rx_angles, float)
-        tx = np.asarray(msg.tx_angles, float) if len(msg.tx_angles) == n else np.zeros(n)
+        rx = msg.rx_angles
+        tx = msg.tx_angles if len(msg.tx_angles) == n else np.zeros(n, np.float32)
         dirs = _beam_directions(tx, rx, convention)
-        angles = rx
+        angles = np.asarray(rx, float)
         valid = _limits(ranges, max_range) & (flags == 0)
         inten = np.asarray(msg.intensities, float) if len(msg.intensities) == n else np.zeros(n)
         delays = np.asarray(msg.tx_delays, float) if len(msg.tx_delays) == n else np.zeros(n)
@@ -142,7 +156,8 @@ def sonar(msg: object, msgtype: str, *, convention: SonarConvention, max_range: 
         limit = max_range
     else:  # pragma: no cover - guarded by the caller's type check
         raise ValueError(msgtype)
-    ranges = np.where(np.isfinite(ranges), ranges, np.nan)
+    if not np.isfinite(ranges).all():
+        ranges = np.where(np.isfinite(ranges), ranges, np.nan)
     return SonarPing(
         t=stamp(msg), frame_id=frame, directions=dirs, ranges=ranges, intensities=inten, valid=valid,
         angles=angles, time_offsets=offsets, max_range=float(limit),
