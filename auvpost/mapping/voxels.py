@@ -10,6 +10,7 @@ lets the kernel stop when the pool is full and resume after it has grown.
 
 from __future__ import annotations
 
+import mmap
 from dataclasses import dataclass
 
 import numba
@@ -207,6 +208,21 @@ def traverse(origin: np.ndarray, end: np.ndarray, resolution: float) -> np.ndarr
     return ijk
 
 
+def _reserve_cells(blocks: int) -> np.ndarray:
+    """Zeroed (blocks, 4096, 2) uint32 pool in an anonymous mapping that takes memory only where touched.
+
+    The pool is reserved far larger than most dives need, so it never has to be copied to grow; MAP_NORESERVE
+    keeps the reservation from counting against memory, and transparent huge pages cut the page faults of
+    first touches by 512×, which on virtual machines cost more than the traversal itself.
+    """
+    size = blocks * BLOCK_VOXELS * 8
+    flags = mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS | getattr(mmap, "MAP_NORESERVE", 0)
+    mem = mmap.mmap(-1, size, flags=flags)
+    if hasattr(mmap, "MADV_HUGEPAGE"):
+        mem.madvise(mmap.MADV_HUGEPAGE)
+    return np.frombuffer(mem, dtype=np.uint32).reshape(blocks, BLOCK_VOXELS, 2)
+
+
 def _table_size(blocks: int) -> int:
     """Hash table slots for a pool of `blocks`: a power of two (slots are masked) at most half full."""
     return 1 << max(3, int(np.ceil(np.log2(4 * blocks))))
@@ -219,12 +235,12 @@ class VoxelMap:
     the last scan that touched it (0 = never observed), side by side so that an update touches one cache line.
     """
 
-    def __init__(self, resolution: float, model: SensorModel, *, initial_blocks: int = 1024) -> None:
+    def __init__(self, resolution: float, model: SensorModel, *, initial_blocks: int = 1 << 16) -> None:
         self.resolution = float(resolution)
         self.model = model
         self._n = np.zeros(1, np.int64)
         self.block_keys = np.zeros((initial_blocks, 3), np.int64)
-        self.cells = np.zeros((initial_blocks, BLOCK_VOXELS, 2), np.uint32)
+        self.cells = _reserve_cells(initial_blocks)  # 2 GiB of address space by default, touched as used
         self._keys = np.full(_table_size(initial_blocks), -1, np.int64)
         self._vals = np.empty(_table_size(initial_blocks), np.int64)
         self.scans = 0
@@ -236,16 +252,18 @@ class VoxelMap:
 
     @property
     def nbytes(self) -> int:
-        return self.block_keys.nbytes + self.cells.nbytes + self._keys.nbytes + self._vals.nbytes
+        """Memory in use: the blocks allocated so far (the pool's untouched reserve takes none) and the tables."""
+        n = self.block_count
+        return n * (BLOCK_VOXELS * 8 + 3 * 8) + self._keys.nbytes + self._vals.nbytes
 
     def _grow(self) -> None:
         n = self.block_count
         cap = 2 * self.block_keys.shape[0]
-        for name in ("block_keys", "cells"):
-            old = getattr(self, name)
-            new = np.zeros((cap,) + old.shape[1:], old.dtype)
-            new[:n] = old[:n]
-            setattr(self, name, new)
+        keys = np.zeros((cap, 3), np.int64)
+        keys[:n] = self.block_keys[:n]
+        cells = _reserve_cells(cap)
+        cells[:n] = self.cells[:n]
+        self.block_keys, self.cells = keys, cells
         self._keys, self._vals = _rehash(self.block_keys, n, _table_size(cap))
 
     def integrate(self, origins: np.ndarray, ends: np.ndarray, hits: np.ndarray, scan_starts: np.ndarray) -> None:

@@ -1,0 +1,135 @@
+"""Voxel mapping speed: auvpost's sparse map against OctoMap (pyoctomap) on the same MBES rays, in one run.
+
+    .venv/bin/python benchmarks/bench_map.py [DIVE]
+
+The rays are those of a simulated survey (default: the sample dive, ≥ 100,000 beams), built once through
+auvpost's ray builder (eq. 1, per-beam poses) and given to both mappers per ping, from the ping's sensor origin.
+OctoMap inserts each ping with insertPointCloud(lazy_eval=True) and one updateInnerOccupancy() at the end, its
+fastest use. Each mapper runs in its own process on one core, so peak memory is its own. Prints rays/s, peak
+memory and the agreement (share of voxels known to both with the same occupied/free state) at 0.1 m and
+0.25 m; last line ratio_vs_octomap_0.1m=X (goal ≥ 30).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import resource
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import SAMPLE  # noqa: E402
+
+
+def survey_rays(dive: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(per-ping origins (P, 3), ends (R, 3), ping offsets (P + 1,)) of every valid return of the dive."""
+    from auvpost.config import Config
+    from auvpost.io.bag import DiveLog
+    from auvpost.mapping.rays import PoseSource, RayStats, batched, ping_rays
+
+    cfg = Config()
+    origins, ends, starts = [], [], [0]
+    with DiveLog(dive, options=cfg.ingest) as log:
+        track, tf = log.nav_track(), log.tf_tree()
+        poses = None
+        for batch in batched(log.sonar(), 64):
+            if poses is None:
+                poses = PoseSource(track=track, body_from_sensor=tf.lookup("base_link", batch[0].frame_id))
+            rays = ping_rays(batch, poses, cfg.map, RayStats())
+            for a, b in zip(rays.scan_starts[:-1], rays.scan_starts[1:]):
+                if b > a:
+                    origins.append(rays.origins[a:b].mean(axis=0))
+                    ends.append(rays.ends[a:b][rays.hits[a:b]])
+                    starts.append(starts[-1] + len(ends[-1]))
+    return np.array(origins), np.concatenate(ends), np.array(starts)
+
+
+def _rss_mb() -> float:
+    with open(f"/proc/{os.getpid()}/status") as fh:
+        return next(int(line.split()[1]) for line in fh if line.startswith("VmRSS")) / 1024
+
+
+def _run(engine: str, res: float, origins, ends, starts, queue) -> None:
+    os.sched_setaffinity(0, {0})  # one core
+    base = _rss_mb()
+    n_rays = len(ends)
+    if engine == "auvpost":
+        from auvpost.mapping.voxels import SensorModel, VoxelMap
+        model = SensorModel.from_probabilities(0.7, 0.4, 0.1192, 0.971)
+        warm = VoxelMap(res, model, initial_blocks=8)  # compile outside the timing
+        warm.integrate(np.repeat(origins[:1], 10, 0), ends[:10], np.ones(10, bool), np.array([0, 10]))
+        base = _rss_mb()
+        ray_origins = np.repeat(origins, np.diff(starts), axis=0)
+        t0 = time.perf_counter()
+        vm = VoxelMap(res, model)
+        vm.integrate(ray_origins, ends, np.ones(n_rays, bool), starts)
+        seconds = time.perf_counter() - t0
+        ijk, lo = vm.known_voxels()
+        result = {"ijk": ijk, "occupied": lo > 0.0}
+    else:
+        import pyoctomap
+        tree = pyoctomap.OcTree(res)
+        t0 = time.perf_counter()
+        for p in range(len(origins)):
+            tree.insertPointCloud(ends[starts[p]:starts[p + 1]], origins[p], lazy_eval=True)
+        tree.updateInnerOccupancy()
+        seconds = time.perf_counter() - t0
+        path = f"/tmp/bench_octomap_{os.getpid()}.bt"
+        tree.writeBinary(path)
+        result = {"bt": path}
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024 - base
+    queue.put({"seconds": seconds, "rays_per_s": n_rays / seconds, "peak_mb": peak, **result})
+
+
+def run_isolated(engine: str, res: float, origins, ends, starts) -> dict:
+    ctx = mp.get_context("fork")
+    queue = ctx.Queue()
+    proc = ctx.Process(target=_run, args=(engine, res, origins, ends, starts, queue))
+    proc.start()
+    out = queue.get()
+    proc.join()
+    return out
+
+
+def agreement(ours: dict, octomap_bt: str, res: float, sample: int = 200_000) -> float:
+    """Share of voxels known to both maps that both call occupied or both call free."""
+    import pyoctomap
+    tree = pyoctomap.OcTree(res)
+    tree.readBinary(octomap_bt)
+    rng = np.random.default_rng(0)
+    idx = rng.choice(len(ours["ijk"]), size=min(sample, len(ours["ijk"])), replace=False)
+    same = known = 0
+    for (i, j, k), occ in zip(ours["ijk"][idx], ours["occupied"][idx]):
+        node = tree.search(((i + 0.5) * res, (j + 0.5) * res, (k + 0.5) * res))
+        if node is None:
+            continue
+        known += 1
+        same += tree.isNodeOccupied(node) == occ
+    return same / max(known, 1)
+
+
+def main() -> None:
+    dive = Path(sys.argv[1]) if len(sys.argv) > 1 else SAMPLE
+    origins, ends, starts = survey_rays(dive)
+    mean_range = float(np.mean(np.linalg.norm(ends - np.repeat(origins, np.diff(starts), axis=0), axis=1)))
+    print(f"dive: {dive}  pings: {len(origins)}  rays: {len(ends)}  mean range: {mean_range:.1f} m")
+    ratio = None
+    for res in (0.1, 0.25):
+        a = run_isolated("auvpost", res, origins, ends, starts)
+        o = run_isolated("octomap", res, origins, ends, starts)
+        agree = agreement(a, o["bt"], res)
+        os.unlink(o["bt"])
+        print(f"{res:.2f} m  auvpost {a['rays_per_s']:>11,.0f} rays/s  peak {a['peak_mb']:7.1f} MB | "
+              f"OctoMap {o['rays_per_s']:>9,.0f} rays/s  peak {o['peak_mb']:7.1f} MB | "
+              f"speed-up {a['rays_per_s'] / o['rays_per_s']:5.1f}x  agreement {100 * agree:.2f} %")
+        if res == 0.1:
+            ratio = a["rays_per_s"] / o["rays_per_s"]
+    print(f"ratio_vs_octomap_0.1m={ratio:.2f}")
+
+
+if __name__ == "__main__":
+    main()
