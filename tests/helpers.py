@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import csv
 from pathlib import Path
 
 import numpy as np
+import open3d as o3d
 from typer.testing import CliRunner
 
 from auvpost.cli.main import app
-from auvpost.geometry import matrix_to_quat
+from auvpost.geometry import matrix_to_quat, quat_to_matrix
+from auvpost.io.bag import DiveLog
+from auvpost.io.nav import GapPolicy, NavTrack
 from auvpost.io import encode
 from auvpost.io.records import NavSample, SonarPing, Transform
 from auvpost.io.writer import LogFormat, LogWriter
@@ -54,3 +58,38 @@ def write_survey_log(path: Path, *, fmt: LogFormat = LogFormat.MCAP, pings: int 
                 w.write("/mbes/detections", "marine_acoustic_msgs/msg/SonarDetections", t,
                         encode.sonar_detections(w, ping, tx_angles=np.zeros(beams)))
     return path
+
+
+def truth_track(dive: Path) -> NavTrack:
+    """The simulator's true trajectory (truth/trajectory.csv) as an interpolable track."""
+    with open(dive / "truth" / "trajectory.csv") as fh:
+        rows = np.array([[float(v) for v in r] for r in list(csv.reader(fh))[1:]])
+    return NavTrack(rows[:, 0], rows[:, 1:4], rows[:, 4:8], np.full((len(rows), 6, 6), np.nan), max_gap=0.2)
+
+
+def scene_distance(dive: Path):
+    """Distance (m) of points to the dive's true scene mesh."""
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(o3d.io.read_triangle_mesh(str(dive / "truth" / "scene.ply"))))
+    return lambda pts: scene.compute_distance(o3d.core.Tensor(np.asarray(pts, np.float32))).numpy()
+
+
+def mbes_world_points(dive: Path, *, every: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """World points (N, 3) and ranges (N,) of the valid MBES returns of every `every`-th ping, placed with the
+    TRUE trajectory at each beam's time and the logged mount: what the returns would be without nav error."""
+    truth = truth_track(dive)
+    pts, ranges = [], []
+    with DiveLog(dive) as log:
+        for i, ping in enumerate(log.sonar()):
+            if i == 0:
+                mount = log.tf_tree().lookup("base_link", ping.frame_id)
+            if i % every:
+                continue
+            t = ping.t + ping.time_offsets[ping.valid]
+            pos, quat, ok = truth.interpolate(t, policy=GapPolicy.SKIP)
+            r_wb = quat_to_matrix(quat[ok])
+            d = ping.directions[ping.valid][ok] @ mount[:3, :3].T
+            org = pos[ok] + r_wb @ mount[:3, 3]
+            pts.append(org + np.einsum("nij,nj->ni", r_wb, d) * ping.ranges[ping.valid][ok, None])
+            ranges.append(ping.ranges[ping.valid][ok])
+    return np.concatenate(pts), np.concatenate(ranges)

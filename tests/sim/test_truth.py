@@ -17,40 +17,14 @@ from auvpost.io.nav import NavTrack
 from auvpost.io.records import Role
 from auvpost.sim.config import SimConfig
 from auvpost.sim.navigation import ATMOSPHERE, GRAVITY, WATER_DENSITY
-from tests.helpers import run_cli
-
-
-def truth_track(dive) -> NavTrack:
-    with open(dive / "truth" / "trajectory.csv") as fh:
-        rows = np.array([[float(v) for v in r] for r in list(csv.reader(fh))[1:]])
-    return NavTrack(rows[:, 0], rows[:, 1:4], rows[:, 4:8], np.full((len(rows), 6, 6), np.nan), max_gap=0.2)
-
-
-def scene_distance(dive):
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(o3d.io.read_triangle_mesh(str(dive / "truth" / "scene.ply"))))
-    return lambda pts: scene.compute_distance(o3d.core.Tensor(np.asarray(pts, np.float32))).numpy()
+from tests.helpers import mbes_world_points, run_cli, scene_distance, truth_track
 
 
 @pytest.mark.parametrize("scene", ["manifold", "flat", "breakwater"])
 def test_mbes_returns_lie_on_the_scene_within_the_noise(survey_dives, scene):
     dive = survey_dives[scene]
-    truth = truth_track(dive)
     cfg = SimConfig().mbes
-    pts, ranges = [], []
-    with DiveLog(dive) as log:
-        mount = log.tf_tree().lookup("base_link", "mbes")
-        for i, ping in enumerate(log.sonar()):
-            if i % 5:
-                continue
-            t = ping.t + ping.time_offsets[ping.valid]
-            pos, quat, ok = truth.interpolate(t, policy="skip")
-            r_wb = quat_to_matrix(quat[ok])
-            d = ping.directions[ping.valid][ok] @ mount[:3, :3].T
-            org = pos[ok] + r_wb @ mount[:3, 3]
-            pts.append(org + np.einsum("nij,nj->ni", r_wb, d) * ping.ranges[ping.valid][ok, None])
-            ranges.append(ping.ranges[ping.valid][ok])
-    pts, ranges = np.concatenate(pts), np.concatenate(ranges)
+    pts, ranges = mbes_world_points(dive, every=5)
     dist = scene_distance(dive)(pts)
     sigma = cfg.range_noise + cfg.range_noise_rel * ranges
     assert len(pts) > 5000
