@@ -131,21 +131,20 @@ def sonar(msg: object, msgtype: str, *, convention: SonarConvention, max_range: 
         valid = _limits(ranges, max_range)
         offsets = np.zeros(n)
         limit = max_range
-    elif kind == "SonarDetections":
-        twtt = np.asarray(msg.two_way_travel_times, float)
-        n = len(twtt)
+    elif kind == "SonarDetections":  # the hot path of MBES logs: as few array passes as possible
+        twtt = np.asarray(msg.two_way_travel_times, np.float64)
+        n = twtt.size
         ranges = twtt * (msg.ping_info.sound_speed / 2.0)
-        flags = np.frombuffer(bytes(map(_FLAG, msg.flags)), np.uint8)
-        if flags.size != n:
-            flags = np.zeros(n, np.uint8)
+        valid = _limits(ranges, max_range)
+        if len(msg.flags) == n:
+            valid &= np.frombuffer(bytes(map(_FLAG, msg.flags)), np.uint8) == 0
         rx = msg.rx_angles
         tx = msg.tx_angles if len(msg.tx_angles) == n else np.zeros(n, np.float32)
         dirs = _beam_directions(tx, rx, convention)
-        angles = np.asarray(rx, float)
-        valid = _limits(ranges, max_range) & (flags == 0)
-        inten = np.asarray(msg.intensities, float) if len(msg.intensities) == n else np.zeros(n)
-        delays = np.asarray(msg.tx_delays, float) if len(msg.tx_delays) == n else np.zeros(n)
-        offsets = delays + np.nan_to_num(twtt)
+        angles = np.asarray(rx, np.float64)
+        inten = msg.intensities if len(msg.intensities) == n else np.zeros(n, np.float32)
+        # a beam's return time: stamp + tx delay + two-way travel time (NaN where there is no return)
+        offsets = twtt + msg.tx_delays if len(msg.tx_delays) == n else twtt
         limit = max_range
     elif kind == "ProjectedSonarImage":
         ranges, inten, dirs = _strongest_returns(msg, convention)

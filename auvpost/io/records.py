@@ -44,7 +44,8 @@ class SonarPing:
     """One sonar ping: beams as unit directions in the sensor frame with their ranges.
 
     ``angles`` is the across-track beam angle ψ (rad) where the sensor defines one (NaN otherwise);
-    ``time_offsets`` is each beam's return time after ``t`` (tx delay + two-way travel time for MBES).
+    ``time_offsets`` is each beam's return time after ``t`` (tx delay + two-way travel time for MBES; NaN for a
+    beam with no return).
     """
 
     t: float
