@@ -1,0 +1,1 @@
+"""Stereo referencing of the vehicle to an object with a known characteristic-point model (ALGORITHMS.md §4)."""

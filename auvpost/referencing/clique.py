@@ -1,0 +1,133 @@
+"""Maximum cliques of a dense boolean graph: branch and bound with greedy colouring bounds (Tomita's MCQ),
+one sub-problem per vertex over its later neighbours, compiled with numba."""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True)
+def _colour_sort(adj, cand, n):
+    """Greedy colouring of cand[:n]: returns the vertices ordered by colour and each one's colour (1-based)."""
+    order = np.empty(n, np.int64)
+    colours = np.empty(n, np.int64)
+    uncoloured = cand[:n].copy()
+    left = n
+    k = 0
+    colour = 0
+    while left > 0:
+        colour += 1
+        cls = np.empty(left, np.int64)
+        ncls = 0
+        rest = np.empty(left, np.int64)
+        nrest = 0
+        for a in range(left):
+            v = uncoloured[a]
+            ok = True
+            for b in range(ncls):
+                if adj[v, cls[b]]:
+                    ok = False
+                    break
+            if ok:
+                cls[ncls] = v
+                ncls += 1
+            else:
+                rest[nrest] = v
+                nrest += 1
+        for b in range(ncls):
+            order[k] = cls[b]
+            colours[k] = colour
+            k += 1
+        uncoloured[:nrest] = rest[:nrest]
+        left = nrest
+    return order, colours
+
+
+# Not cached: numba's on-disk cache mishandles recursive functions (it segfaulted here when loaded).
+@numba.njit
+def _expand(adj, clique, size, cand, n, best, best_size, found, n_found, max_found, equal):
+    """Grow `clique[:size]` from `cand[:n]`; records cliques larger than best_size (or equal, with `equal`)."""
+    order, colours = _colour_sort(adj, cand, n)
+    for idx in range(n - 1, -1, -1):
+        bound = size + colours[idx]
+        if bound < best_size[0] or (bound == best_size[0] and not equal):
+            return
+        v = order[idx]
+        clique[size] = v
+        new = np.empty(idx, np.int64)
+        m = 0
+        for a in range(idx):
+            u = order[a]
+            if adj[v, u]:
+                new[m] = u
+                m += 1
+        if m == 0:
+            s = size + 1
+            if s > best_size[0]:
+                best_size[0] = s
+                best[:s] = clique[:s]
+                n_found[0] = 0
+            if s == best_size[0] and equal and n_found[0] < max_found:
+                found[n_found[0], :s] = clique[:s]
+                n_found[0] += 1
+        else:
+            _expand(adj, clique, size + 1, new, m, best, best_size, found, n_found, max_found, equal)
+
+
+@numba.njit
+def _max_cliques(adj, min_size, max_found, equal):
+    nv = adj.shape[0]
+    degree = np.zeros(nv, np.int64)
+    for v in range(nv):
+        for u in range(nv):
+            if adj[v, u]:
+                degree[v] += 1
+    order = np.argsort(degree)  # low degree first: each vertex's later neighbours form a small sub-problem
+    rank = np.empty(nv, np.int64)
+    for k in range(nv):
+        rank[order[k]] = k
+    best = np.zeros(nv + 1, np.int64)
+    best_size = np.array([min_size - 1], np.int64)
+    found = np.zeros((max_found, nv + 1), np.int64)
+    n_found = np.zeros(1, np.int64)
+    clique = np.zeros(nv + 1, np.int64)
+    for k in range(nv - 1, -1, -1):
+        v = order[k]
+        if degree[v] + 1 < best_size[0]:
+            continue
+        cand = np.empty(degree[v], np.int64)
+        m = 0
+        for u in range(nv):
+            if adj[v, u] and rank[u] > k:
+                cand[m] = u
+                m += 1
+        if m + 1 < best_size[0] or (m + 1 == best_size[0] and not equal):
+            continue
+        clique[0] = v
+        if m == 0:
+            if 1 > best_size[0]:
+                best_size[0] = 1
+                best[0] = v
+            if equal and best_size[0] == 1 and n_found[0] < max_found:
+                found[n_found[0], 0] = v
+                n_found[0] += 1
+            continue
+        _expand(adj, clique, 1, cand, m, best, best_size, found, n_found, max_found, equal)
+    return best[: best_size[0]], found[: n_found[0]], best_size[0]
+
+
+def maximum_cliques(adj: np.ndarray, *, min_size: int = 1, max_found: int = 16) -> list[np.ndarray]:
+    """All maximum cliques (vertex index arrays) of the symmetric boolean adjacency matrix, up to max_found;
+    an empty list when none reaches min_size."""
+    adj = np.ascontiguousarray(adj, np.bool_)
+    if adj.shape[0] == 0:
+        return []
+    best, _, size = _max_cliques(adj, min_size, max_found, False)
+    if size < min_size or len(best) == 0:
+        return []
+    # a second pass with the size known collects every clique of that size
+    _, found, _ = _max_cliques(adj, size, max_found, True)
+    cliques = [np.sort(row[:size]) for row in found] or [np.sort(best)]
+    unique = {tuple(c) for c in cliques}
+    return [np.array(c) for c in sorted(unique)]

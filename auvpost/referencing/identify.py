@@ -1,0 +1,180 @@
+"""Identification of a model's characteristic points (CPs) in a stereo cloud by structural coherence.
+
+Two methods give the same answer wherever the exhaustive one finishes:
+- `identify_exhaustive`: the paper's search as written — n-subsets of the cloud from n = min(N, M) down to 3
+  whose sorted pairwise distances equal (within tolerance) those of an n-subset of the model, first match wins,
+  then each point identified from the pairs of equal distances it takes part in; with a time cap.
+- `identify_clique`: candidate correspondences (cloud point, CP) as graph vertices, joined where the two
+  distances agree within their tolerance; the maximum clique is the largest coherent assignment. Then a
+  re-inclusion pass adds CPs whose predicted position (from the fitted pose) has a cloud point within 4 σ.
+Symmetric models have several equally large assignments: all are returned and the result is flagged ambiguous.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+
+from auvpost.referencing.clique import maximum_cliques
+from auvpost.referencing.pose import fit_rigid
+
+K_SIGMA = 3.0  # distances agree within K_SIGMA standard deviations
+REINCLUDE_GATE = 4.03  # Mahalanobis radius of re-inclusion: 99.9 % of a 3-D Gaussian lies within
+
+
+@dataclass
+class Identification:
+    """CP assignments: each is a dict cloud index → model index. `finished` is False when a time cap hit."""
+
+    assignments: list[dict[int, int]] = field(default_factory=list)
+    finished: bool = True
+    seconds: float = 0.0
+
+    @property
+    def best(self) -> dict[int, int] | None:
+        return self.assignments[0] if self.assignments else None
+
+    @property
+    def ambiguous(self) -> bool:
+        return len(self.assignments) > 1
+
+
+def pair_tolerance(cloud: np.ndarray, cov: np.ndarray | None, sigma: float) -> np.ndarray:
+    """K_SIGMA σ of every cloud distance |c_j − c_k|: from the points' covariances projected on the line
+    joining them (stereo points are uncertain mostly along the viewing ray), or from an isotropic σ."""
+    if cov is None:
+        return np.full((len(cloud), len(cloud)), K_SIGMA * np.sqrt(2.0) * sigma)
+    diff = cloud[:, None, :] - cloud[None, :, :]
+    u = diff / np.maximum(np.linalg.norm(diff, axis=2, keepdims=True), 1e-12)
+    var = np.einsum("jka,jab,jkb->jk", u, cov, u) + np.einsum("jka,kab,jkb->jk", u, cov, u)
+    return K_SIGMA * np.sqrt(np.maximum(var, 1e-12))
+
+
+def _distances(p: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)
+
+
+@numba.njit(cache=True)
+def consistency_graph(dc: np.ndarray, dm: np.ndarray, tol: np.ndarray) -> np.ndarray:
+    """Adjacency of the correspondences: vertex j·N + i is cloud point j ↔ CP i; two vertices are joined when
+    they differ in both points and |d(c_j, c_k) − d(p_i, p_l)| ≤ tol[j, k]."""
+    m, n = dc.shape[0], dm.shape[0]
+    adj = np.zeros((m * n, m * n), np.bool_)
+    for j in range(m):
+        for k in range(j + 1, m):
+            d, t = dc[j, k], tol[j, k]
+            for i in range(n):
+                for l in range(n):
+                    if i != l and abs(d - dm[i, l]) <= t:
+                        adj[j * n + i, k * n + l] = True
+                        adj[k * n + l, j * n + i] = True
+    return adj
+
+
+def identify_clique(model: np.ndarray, cloud: np.ndarray, *, cov: np.ndarray | None = None, sigma: float = 0.01,
+                    reinclude: bool = True, max_assignments: int = 16) -> Identification:
+    """Maximum-clique identification of model (N, 3) CPs in cloud (M, 3); cov (M, 3, 3) or isotropic sigma."""
+    t0 = time.perf_counter()
+    n, m = len(model), len(cloud)
+    if n < 3 or m < 3:
+        return Identification(seconds=time.perf_counter() - t0)
+    dm, dc = _distances(model), _distances(cloud)
+    tol = pair_tolerance(cloud, cov, sigma)
+    cliques = maximum_cliques(consistency_graph(dc, dm, tol), min_size=3, max_found=max_assignments)
+    assignments = []
+    for c in cliques:
+        pairs = {int(v // n): int(v % n) for v in c}
+        if reinclude:
+            pairs = _reinclude(model, cloud, pairs, cov, sigma)
+        if pairs not in assignments:
+            assignments.append(pairs)
+    assignments.sort(key=lambda a: (-len(a), sorted(a.items())))
+    top = [a for a in assignments if len(a) == len(assignments[0])] if assignments else []
+    return Identification(top, True, time.perf_counter() - t0)
+
+
+def _reinclude(model, cloud, pairs, cov, sigma):
+    """Fit on the clique, then add each unassigned CP whose predicted position has an unassigned cloud point
+    within the re-inclusion gate (nearest first); repeated while it adds points."""
+    while True:
+        j_idx = np.array(list(pairs))
+        i_idx = np.array([pairs[j] for j in j_idx])
+        pose = fit_rigid(model[i_idx], cloud[j_idx], cov[j_idx] if cov is not None else None, sigma=sigma)
+        predicted = (model - pose.t) @ pose.R  # model points in the cloud's frame
+        free_j = np.array([j for j in range(len(cloud)) if j not in pairs], dtype=int)
+        free_i = [i for i in range(len(model)) if i not in pairs.values()]
+        added = False
+        for i in free_i:
+            if free_j.size == 0:
+                break
+            d = cloud[free_j] - predicted[i]
+            if cov is not None:
+                md = np.sqrt(np.einsum("na,nab,nb->n", d, np.linalg.inv(cov[free_j]), d))
+            else:
+                md = np.linalg.norm(d, axis=1) / sigma
+            k = int(np.argmin(md))
+            if md[k] <= REINCLUDE_GATE:
+                pairs = {**pairs, int(free_j[k]): i}
+                free_j = np.delete(free_j, k)
+                added = True
+        if not added:
+            return pairs
+
+
+def identify_exhaustive(model: np.ndarray, cloud: np.ndarray, *, sigma: float = 0.01, time_cap: float = 2.0
+                        ) -> Identification:
+    """The paper's structural-coherence search (ALGORITHMS.md §4 step 2), exactly as written, with a time cap."""
+    t0 = time.perf_counter()
+    n_model, m = len(model), len(cloud)
+    dm, dc = _distances(model), _distances(cloud)
+    tol = K_SIGMA * np.sqrt(2.0) * sigma
+    for n in range(min(n_model, m), 2, -1):
+        model_sets = [(s, np.sort(dm[np.ix_(s, s)][np.triu_indices(n, 1)])) for s in itertools.combinations(range(n_model), n)]
+        found: list[dict[int, int]] = []
+        for cs in itertools.combinations(range(m), n):
+            if time.perf_counter() - t0 > time_cap:
+                return Identification([], False, time.perf_counter() - t0)
+            dists = np.sort(dc[np.ix_(cs, cs)][np.triu_indices(n, 1)])
+            for ms, mdists in model_sets:
+                if np.all(np.abs(dists - mdists) <= tol):
+                    for a in _point_identities(cs, ms, dc, dm, tol):
+                        if a not in found:
+                            found.append(a)
+        if found:  # the first (largest) n with a match wins; every equally good assignment is reported
+            found.sort(key=lambda a: sorted(a.items()))
+            return Identification(found, True, time.perf_counter() - t0)
+    return Identification([], True, time.perf_counter() - t0)
+
+
+def _point_identities(cs, ms, dc, dm, tol):
+    """Bijections cloud subset → model subset under which every pair of distances is equal (within tol):
+    each cloud point's candidates are the CPs whose distances to the others match its own, then a
+    backtracking check over the pairs."""
+    cs, ms = list(cs), list(ms)
+    cand = {}
+    for c in cs:
+        sig_c = np.sort([dc[c, o] for o in cs if o != c])
+        cand[c] = [p for p in ms if np.all(np.abs(sig_c - np.sort([dm[p, o] for o in ms if o != p])) <= tol)]
+    out = []
+
+    def extend(k, used, partial):
+        if k == len(cs):
+            out.append(dict(partial))
+            return
+        c = cs[k]
+        for p in cand[c]:
+            if p in used:
+                continue
+            if all(abs(dc[c, c2] - dm[p, p2]) <= tol for c2, p2 in partial.items()):
+                partial[c] = p
+                used.add(p)
+                extend(k + 1, used, partial)
+                used.discard(p)
+                del partial[c]
+
+    extend(0, set(), {})
+    return out
