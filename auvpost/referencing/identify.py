@@ -132,14 +132,26 @@ def identify_exhaustive(model: np.ndarray, cloud: np.ndarray, *, sigma: float = 
     n_model, m = len(model), len(cloud)
     dm, dc = _distances(model), _distances(cloud)
     tol = K_SIGMA * np.sqrt(2.0) * sigma
+    checks = 0
     for n in range(min(n_model, m), 2, -1):
-        model_sets = [(s, np.sort(dm[np.ix_(s, s)][np.triu_indices(n, 1)])) for s in itertools.combinations(range(n_model), n)]
+        iu = np.triu_indices(n, 1)
         found: list[dict[int, int]] = []
+        model_sets: list[tuple[tuple[int, ...], np.ndarray]] = []  # filled lazily: there can be astronomically many
+        model_iter = itertools.combinations(range(n_model), n)
         for cs in itertools.combinations(range(m), n):
-            if time.perf_counter() - t0 > time_cap:
-                return Identification([], False, time.perf_counter() - t0)
-            dists = np.sort(dc[np.ix_(cs, cs)][np.triu_indices(n, 1)])
-            for ms, mdists in model_sets:
+            dists = np.sort(dc[np.ix_(cs, cs)][iu])
+            k = 0
+            while True:
+                if k == len(model_sets):
+                    ms = next(model_iter, None)
+                    if ms is None:
+                        break
+                    model_sets.append((ms, np.sort(dm[np.ix_(ms, ms)][iu])))
+                ms, mdists = model_sets[k]
+                k += 1
+                checks += 1
+                if checks % 256 == 0 and time.perf_counter() - t0 > time_cap:
+                    return Identification([], False, time.perf_counter() - t0)
                 if np.all(np.abs(dists - mdists) <= tol):
                     for a in _point_identities(cs, ms, dc, dm, tol):
                         if a not in found:
