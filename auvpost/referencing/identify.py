@@ -20,6 +20,7 @@ import numba
 import numpy as np
 
 from auvpost.referencing.clique import maximum_cliques
+from auvpost.referencing.errors import ReferencingError
 from auvpost.referencing.pose import fit_rigid
 
 K_SIGMA = 3.0  # distances agree within K_SIGMA standard deviations
@@ -59,32 +60,37 @@ def _distances(p: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def consistency_graph(dc: np.ndarray, dm: np.ndarray, tol: np.ndarray) -> np.ndarray:
-    """Adjacency of the correspondences: vertex j·N + i is cloud point j ↔ CP i; two vertices are joined when
-    they differ in both points and |d(c_j, c_k) − d(p_i, p_l)| ≤ tol[j, k]."""
+def consistency_graph(dc: np.ndarray, dm: np.ndarray, tol: np.ndarray, allowed: np.ndarray) -> np.ndarray:
+    """Adjacency of the correspondences: vertex j·N + i is cloud point j ↔ CP i (if allowed[j, i]); two
+    vertices are joined when they differ in both points and |d(c_j, c_k) − d(p_i, p_l)| ≤ tol[j, k]."""
     m, n = dc.shape[0], dm.shape[0]
     adj = np.zeros((m * n, m * n), np.bool_)
     for j in range(m):
         for k in range(j + 1, m):
             d, t = dc[j, k], tol[j, k]
             for i in range(n):
+                if not allowed[j, i]:
+                    continue
                 for l in range(n):
-                    if i != l and abs(d - dm[i, l]) <= t:
+                    if i != l and allowed[k, l] and abs(d - dm[i, l]) <= t:
                         adj[j * n + i, k * n + l] = True
                         adj[k * n + l, j * n + i] = True
     return adj
 
 
 def identify_clique(model: np.ndarray, cloud: np.ndarray, *, cov: np.ndarray | None = None, sigma: float = 0.01,
-                    reinclude: bool = True, max_assignments: int = 16) -> Identification:
-    """Maximum-clique identification of model (N, 3) CPs in cloud (M, 3); cov (M, 3, 3) or isotropic sigma."""
+                    reinclude: bool = True, max_assignments: int = 16, allowed: np.ndarray | None = None
+                    ) -> Identification:
+    """Maximum-clique identification of model (N, 3) CPs in cloud (M, 3); cov (M, 3, 3) or isotropic sigma;
+    allowed (M, N): which correspondences may be considered (a navigation prior), all by default."""
     t0 = time.perf_counter()
     n, m = len(model), len(cloud)
     if n < 3 or m < 3:
         return Identification(seconds=time.perf_counter() - t0)
     dm, dc = _distances(model), _distances(cloud)
     tol = pair_tolerance(cloud, cov, sigma)
-    cliques = maximum_cliques(consistency_graph(dc, dm, tol), min_size=3, max_found=max_assignments)
+    allowed = np.ones((m, n), np.bool_) if allowed is None else np.ascontiguousarray(allowed, np.bool_)
+    cliques = maximum_cliques(consistency_graph(dc, dm, tol, allowed), min_size=3, max_found=max_assignments)
     assignments = []
     for c in cliques:
         pairs = {int(v // n): int(v % n) for v in c}
@@ -103,7 +109,10 @@ def _reinclude(model, cloud, pairs, cov, sigma):
     while True:
         j_idx = np.array(list(pairs))
         i_idx = np.array([pairs[j] for j in j_idx])
-        pose = fit_rigid(model[i_idx], cloud[j_idx], cov[j_idx] if cov is not None else None, sigma=sigma)
+        try:
+            pose = fit_rigid(model[i_idx], cloud[j_idx], cov[j_idx] if cov is not None else None, sigma=sigma)
+        except ReferencingError:  # a degenerate clique fixes no pose to predict from
+            return pairs
         predicted = (model - pose.t) @ pose.R  # model points in the cloud's frame
         free_j = np.array([j for j in range(len(cloud)) if j not in pairs], dtype=int)
         free_i = [i for i in range(len(model)) if i not in pairs.values()]
