@@ -70,3 +70,18 @@ def test_symmetric_model_is_ambiguous():
     assert got.ambiguous and len(got.assignments) == 8  # the square's eight symmetries
     assert {0: 2, 1: 0, 2: 3, 3: 1} in got.assignments
     assert identify_exhaustive(square, cloud, sigma=0.002).assignments == got.assignments
+
+
+def test_prior_mask_limits_the_correspondences():
+    model, cloud, truth = scene(7, 12, 40)
+    allowed = np.zeros((len(cloud), len(model)), bool)
+    for j, i in truth.items():
+        allowed[j, i] = True
+    allowed[:, 0] = True  # CP 0 may be anything
+    got = identify_clique(model, cloud, sigma=0.01, allowed=allowed, reinclude=False)
+    assert set(got.best.items()) <= set(truth.items())
+    forbidden = allowed.copy()
+    j0 = next(iter(truth))
+    forbidden[j0, truth[j0]] = False
+    without = identify_clique(model, cloud, sigma=0.01, allowed=forbidden, reinclude=False)
+    assert (j0, truth[j0]) not in without.best.items()
