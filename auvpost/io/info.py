@@ -18,55 +18,82 @@ def _raw_stamp(raw: bytes, is_ros2: bool) -> float:
     return sec + nsec * 1e-9
 
 
-def _stats(values: list[float]) -> dict:
-    a = np.asarray(values, float)
-    if a.size == 0:
-        return {}
-    return {"mean": float(a.mean()), "std": float(a.std()), "min": float(a.min()), "max": float(a.max())}
+class _Running:
+    """Streaming statistics of one topic: count, record-time span, stamp offsets, largest stamp gap,
+    backward steps; constant memory however long the log."""
+
+    __slots__ = ("count", "first_rec", "last_rec", "n", "mean", "m2", "lo", "hi", "last_stamp", "max_gap", "backwards")
+
+    def __init__(self) -> None:
+        self.count, self.n = 0, 0
+        self.first_rec = self.last_rec = 0.0
+        self.mean = self.m2 = 0.0
+        self.lo, self.hi = float("inf"), float("-inf")
+        self.last_stamp: float | None = None
+        self.max_gap, self.backwards = 0.0, 0
+
+    def record(self, rec: float) -> None:
+        if self.count == 0:
+            self.first_rec = rec
+        self.last_rec = rec
+        self.count += 1
+
+    def stamp(self, rec: float, stamp: float) -> None:
+        offset = rec - stamp
+        self.n += 1
+        delta = offset - self.mean
+        self.mean += delta / self.n
+        self.m2 += delta * (offset - self.mean)
+        self.lo, self.hi = min(self.lo, offset), max(self.hi, offset)
+        if self.last_stamp is not None:
+            gap = stamp - self.last_stamp
+            self.max_gap = max(self.max_gap, gap)
+            self.backwards += gap < 0
+        self.last_stamp = stamp
 
 
 def log_info(log: DiveLog) -> dict:
-    """Summary of an open log, as `auvpost info` prints it (one pass over the raw messages)."""
+    """Summary of an open log, as `auvpost info` prints it (one streaming pass over the raw messages)."""
     reader = log.reader
     topics = log.topics()
-    by_topic = {t.name: t for t in topics}
     stamped = {
         t.name for t in topics
         if (fields := reader.typestore.fielddefs[t.msgtype][1]) and fields[0][1][1] == "std_msgs/msg/Header"
     }
-    record: dict[str, list[float]] = {t.name: [] for t in topics}
-    stamps: dict[str, list[float]] = {t.name: [] for t in topics}
+    stats = {t.name: _Running() for t in topics}
     for conn, ts, raw in log.raw_messages([t.name for t in topics]):
         rec = ts * 1e-9
-        record[conn.topic].append(rec)
+        st = stats[conn.topic]
+        st.record(rec)
         if conn.topic in stamped:
-            stamps[conn.topic].append(_raw_stamp(raw, reader.is2))
+            st.stamp(rec, _raw_stamp(raw, reader.is2))
         elif conn.msgtype == TF_TYPE and not conn.topic.endswith("tf_static"):
             msg = reader.deserialize(raw, conn.msgtype)
             if msg.transforms:
                 s = msg.transforms[0].header.stamp
-                stamps[conn.topic].append(s.sec + s.nanosec * 1e-9)
+                st.stamp(rec, s.sec + s.nanosec * 1e-9)
     out_topics = []
     roles: dict[str, dict] = {}
-    for name, info in by_topic.items():
-        rec = record[name]
-        span = rec[-1] - rec[0] if len(rec) > 1 else 0.0
-        info.rate_hz = (len(rec) - 1) / span if span > 0 else 0.0
-        out_topics.append({"topic": name, "type": info.msgtype, "count": len(rec), "rate_hz": round(info.rate_hz, 3),
-                           "role": info.role.value})
-        st = stamps[name]
-        if not st:
+    for info in topics:
+        st = stats[info.name]
+        span = st.last_rec - st.first_rec
+        info.rate_hz = (st.count - 1) / span if span > 0 else 0.0
+        out_topics.append({"topic": info.name, "type": info.msgtype, "count": st.count,
+                           "rate_hz": round(info.rate_hz, 3), "role": info.role.value})
+        if st.n == 0:
             continue
-        offsets = [r - s for r, s in zip(rec, st)]
-        gaps = np.diff(st) if len(st) > 1 else np.zeros(0)
-        role = roles.setdefault(info.role.value, {"topics": [], "offsets": [], "largest_gap_s": 0.0, "non_monotonic": 0})
-        role["topics"].append(name)
-        role["offsets"].extend(offsets)
-        if gaps.size:
-            role["largest_gap_s"] = max(role["largest_gap_s"], float(gaps.max()))
-            role["non_monotonic"] += int(np.sum(gaps < 0))
+        role = roles.setdefault(info.role.value, {"topics": [], "_stats": [], "largest_gap_s": 0.0, "non_monotonic": 0})
+        role["topics"].append(info.name)
+        role["_stats"].append(st)
+        role["largest_gap_s"] = max(role["largest_gap_s"], st.max_gap)
+        role["non_monotonic"] += st.backwards
     for role in roles.values():
-        role["stamp_offset_s"] = _stats(role.pop("offsets"))
+        parts = role.pop("_stats")
+        n = sum(p.n for p in parts)
+        mean = sum(p.mean * p.n for p in parts) / n
+        var = sum(p.m2 + p.n * (p.mean - mean) ** 2 for p in parts) / n
+        role["stamp_offset_s"] = {"mean": mean, "std": float(np.sqrt(max(var, 0.0))),
+                                  "min": min(p.lo for p in parts), "max": max(p.hi for p in parts)}
     return {
         "path": str(log.path),
         "start_time": log.start_time,

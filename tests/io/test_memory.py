@@ -7,6 +7,7 @@ import tracemalloc
 import numpy as np
 
 from auvpost.io.bag import DiveLog
+from auvpost.io.info import log_info
 from tests.helpers import write_survey_log
 
 
@@ -19,6 +20,7 @@ def _peak_while_streaming(path) -> tuple[int, int]:
             count += int(np.isfinite(ping.ranges).sum() > 0)
         for _ in log.navigation():
             pass
+        assert log_info(log)["messages"] > count  # the statistics of `auvpost info` stream too
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     return peak, count
