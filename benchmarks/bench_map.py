@@ -54,34 +54,37 @@ def _rss_mb() -> float:
 
 
 def _run(engine: str, res: float, origins, ends, starts, queue) -> None:
+    """One mapper in a fresh process; peak memory is the growth of the process's peak RSS over the mapping."""
     os.sched_setaffinity(0, {0})  # one core
-    base = _rss_mb()
     n_rays = len(ends)
     if engine == "auvpost":
         from auvpost.mapping.voxels import SensorModel, VoxelMap
         model = SensorModel.from_probabilities(0.7, 0.4, 0.1192, 0.971)
         warm = VoxelMap(res, model, initial_blocks=8)  # compile outside the timing
         warm.integrate(np.repeat(origins[:1], 10, 0), ends[:10], np.ones(10, bool), np.array([0, 10]))
+        ray_origins = np.repeat(origins, np.diff(starts), axis=0)  # the same rays, as arrays (input, not map)
+        hits = np.ones(n_rays, bool)
         base = _rss_mb()
-        ray_origins = np.repeat(origins, np.diff(starts), axis=0)
         t0 = time.perf_counter()
         vm = VoxelMap(res, model)
-        vm.integrate(ray_origins, ends, np.ones(n_rays, bool), starts)
+        vm.integrate(ray_origins, ends, hits, starts)
         seconds = time.perf_counter() - t0
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024 - base
         ijk, lo = vm.known_voxels()
         result = {"ijk": ijk, "occupied": lo > 0.0}
     else:
         import pyoctomap
+        base = _rss_mb()
         tree = pyoctomap.OcTree(res)
         t0 = time.perf_counter()
         for p in range(len(origins)):
             tree.insertPointCloud(ends[starts[p]:starts[p + 1]], origins[p], lazy_eval=True)
         tree.updateInnerOccupancy()
         seconds = time.perf_counter() - t0
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024 - base
         path = f"/tmp/bench_octomap_{os.getpid()}.bt"
         tree.writeBinary(path)
         result = {"bt": path}
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024 - base
     queue.put({"seconds": seconds, "rays_per_s": n_rays / seconds, "peak_mb": peak, **result})
 
 

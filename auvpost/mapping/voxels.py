@@ -2,7 +2,8 @@
 
 Space is cut into blocks of 16³ voxels on the global grid floor(p / resolution) (the grid OctoMap uses).
 Blocks live in a pool indexed by an open-addressing hash table, so memory follows the observed volume.
-Each voxel holds its log-odds and the id of the last scan that updated it. Updates follow OctoMap's
+Each voxel is one 32-bit word: its log-odds in fixed point (int16, steps of 1/2048 — finer than any sensor model
+needs, inside the clamping bounds) and the 16-bit id of the last scan that updated it (0 = never observed). Updates follow OctoMap's
 insertPointCloud: per scan, every voxel holding a return is updated once as a hit, and every other voxel any
 beam of the scan crossed is updated once as a miss. Re-running a partly applied scan changes nothing, which
 lets the kernel stop when the pool is full and resume after it has grown.
@@ -114,18 +115,30 @@ def _local(vx: int, vy: int, vz: int) -> int:
     return _MORTON[0, vx & m] | _MORTON[1, vy & m] | _MORTON[2, vz & m]
 
 
+LO_SCALE = 2048.0  # fixed-point steps per unit of log-odds
+SCAN_IDS = 65535  # scan ids run 1 … SCAN_IDS, then every stamp is aged to 1 and ids restart at 2
+
+
 @numba.njit(cache=True, inline="always")
-def _update(b: int, li: int, scan: int, delta: float, lo: float, hi: float, logodds, stamps) -> None:
+def _q(word) -> int:
+    """The signed fixed-point log-odds of a cell word."""
+    q = np.int64(word & 0xFFFF)
+    return q - 65536 if q >= 32768 else q
+
+
+@numba.njit(cache=True, inline="always")
+def _update(b: int, li: int, scan: int, dq: int, qlo: int, qhi: int, cells) -> None:
     # branch-free: a voxel already updated in this scan gets +0 (a data-dependent branch here costs 3×)
-    fresh = stamps[b, li, 1] != scan
-    stamps[b, li, 1] = scan
-    v = logodds[b, li, 0] + (delta if fresh else 0.0)
-    logodds[b, li, 0] = min(max(v, lo), hi)
+    w = cells[b, li]
+    fresh = (w >> 16) != scan
+    q = _q(w) + (dq if fresh else 0)
+    q = min(max(q, qlo), qhi)
+    cells[b, li] = np.uint32((scan << 16) | (q & 0xFFFF))
 
 
 @numba.njit(cache=True)
 def _integrate(origins, ends, hits, scan_starts, first_scan, scan_id0, inv_res, l_hit, l_miss, lo, hi,
-               keys, vals, block_keys, logodds, stamps, state) -> int:
+               keys, vals, block_keys, cells, state) -> int:
     """Apply scans first_scan.. (rays scan_starts[s]:scan_starts[s+1]); returns the scan it stopped at."""
     n_scans = scan_starts.shape[0] - 1
     for s in range(first_scan, n_scans):
@@ -141,7 +154,7 @@ def _integrate(origins, ends, hits, scan_starts, first_scan, scan_id0, inv_res, 
             b = _block_of(ex, ey, ez, keys, vals, block_keys, state)
             if b < 0:
                 return s
-            _update(b, _local(ex, ey, ez), scan, l_hit, lo, hi, logodds, stamps)
+            _update(b, _local(ex, ey, ez), scan, l_hit, lo, hi, cells)
         for r in range(r0, r1):
             ox, oy, oz = origins[r, 0] * inv_res, origins[r, 1] * inv_res, origins[r, 2] * inv_res
             dx, dy, dz = ends[r, 0] * inv_res - ox, ends[r, 1] * inv_res - oy, ends[r, 2] * inv_res - oz
@@ -169,7 +182,7 @@ def _integrate(origins, ends, hits, scan_starts, first_scan, scan_id0, inv_res, 
                     if cb < 0:
                         return s
                     cbx, cby, cbz = bx, by, bz
-                _update(cb, _local(vx, vy, vz), scan, l_miss, lo, hi, logodds, stamps)
+                _update(cb, _local(vx, vy, vz), scan, l_miss, lo, hi, cells)
                 if tmx < tmy:
                     if tmx < tmz:
                         vx += sx
@@ -187,7 +200,7 @@ def _integrate(origins, ends, hits, scan_starts, first_scan, scan_id0, inv_res, 
                 b = _block_of(ex, ey, ez, keys, vals, block_keys, state)
                 if b < 0:
                     return s
-                _update(b, _local(ex, ey, ez), scan, l_miss, lo, hi, logodds, stamps)
+                _update(b, _local(ex, ey, ez), scan, l_miss, lo, hi, cells)
     return n_scans
 
 
@@ -209,18 +222,18 @@ def traverse(origin: np.ndarray, end: np.ndarray, resolution: float) -> np.ndarr
 
 
 def _reserve_cells(blocks: int) -> np.ndarray:
-    """Zeroed (blocks, 4096, 2) uint32 pool in an anonymous mapping that takes memory only where touched.
+    """Zeroed (blocks, 4096) uint32 pool in an anonymous mapping that takes memory only where touched.
 
     The pool is reserved far larger than most dives need, so it never has to be copied to grow; MAP_NORESERVE
     keeps the reservation from counting against memory, and transparent huge pages cut the page faults of
     first touches by 512×, which on virtual machines cost more than the traversal itself.
     """
-    size = blocks * BLOCK_VOXELS * 8
+    size = blocks * BLOCK_VOXELS * 4
     flags = mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS | getattr(mmap, "MAP_NORESERVE", 0)
     mem = mmap.mmap(-1, size, flags=flags)
     if hasattr(mmap, "MADV_HUGEPAGE"):
         mem.madvise(mmap.MADV_HUGEPAGE)
-    return np.frombuffer(mem, dtype=np.uint32).reshape(blocks, BLOCK_VOXELS, 2)
+    return np.frombuffer(mem, dtype=np.uint32).reshape(blocks, BLOCK_VOXELS)
 
 
 def _table_size(blocks: int) -> int:
@@ -231,8 +244,7 @@ def _table_size(blocks: int) -> int:
 class VoxelMap:
     """The sparse log-odds map. ``integrate`` takes world-frame rays grouped in scans (pings).
 
-    ``cells[b, i]`` holds voxel i of pool block b as two 32-bit words: the log-odds (float32 bits) and the id of
-    the last scan that touched it (0 = never observed), side by side so that an update touches one cache line.
+    ``cells[b, i]`` holds voxel i (Morton order) of pool block b as one word: scan id << 16 | int16 log-odds.
     """
 
     def __init__(self, resolution: float, model: SensorModel, *, initial_blocks: int = 1 << 16) -> None:
@@ -240,7 +252,8 @@ class VoxelMap:
         self.model = model
         self._n = np.zeros(1, np.int64)
         self.block_keys = np.zeros((initial_blocks, 3), np.int64)
-        self.cells = _reserve_cells(initial_blocks)  # 2 GiB of address space by default, touched as used
+        self.cells = _reserve_cells(initial_blocks)  # 1 GiB of address space by default, touched as used
+        self._scan_id = 0  # id of the last integrated scan
         self._keys = np.full(_table_size(initial_blocks), -1, np.int64)
         self._vals = np.empty(_table_size(initial_blocks), np.int64)
         self.scans = 0
@@ -254,7 +267,7 @@ class VoxelMap:
     def nbytes(self) -> int:
         """Memory in use: the blocks allocated so far (the pool's untouched reserve takes none) and the tables."""
         n = self.block_count
-        return n * (BLOCK_VOXELS * 8 + 3 * 8) + self._keys.nbytes + self._vals.nbytes
+        return n * (BLOCK_VOXELS * 4 + 3 * 8) + self._keys.nbytes + self._vals.nbytes
 
     def _grow(self) -> None:
         n = self.block_count
@@ -274,17 +287,25 @@ class VoxelMap:
         hits = np.ascontiguousarray(hits, np.bool_)
         scan_starts = np.ascontiguousarray(scan_starts, np.int64)
         m = self.model
+        # the miss step is rounded down, so that one miss (P = p_miss exactly) stays strictly below a threshold of
+        # p_miss, as in floating point
+        q = (round(m.hit * LO_SCALE), int(np.floor(m.miss * LO_SCALE)), round(m.lo * LO_SCALE), round(m.hi * LO_SCALE))
         s = 0
         n_scans = len(scan_starts) - 1
-        if self.scans + n_scans >= 2 ** 32 - 1:
-            raise OverflowError("more than 2³² scans in one map")
-        while True:
-            s = _integrate(origins, ends, hits, scan_starts, s, self.scans + 1, 1.0 / self.resolution, m.hit, m.miss,
-                           m.lo, m.hi, self._keys, self._vals, self.block_keys, self.cells.view(np.float32),
-                           self.cells, self._n)
-            if s >= n_scans:
-                break
-            self._grow()
+        while s < n_scans:
+            if self._scan_id == SCAN_IDS:  # ids exhausted: age every stamp to 1, so that new ids (≥ 2) differ
+                _age(self.cells, self.block_count)
+                self._scan_id = 1
+            chunk = min(n_scans - s, SCAN_IDS - self._scan_id)
+            starts = scan_starts[s:s + chunk + 1]
+            done = 0
+            while done < chunk:
+                done = _integrate(origins, ends, hits, starts, done, self._scan_id + 1, 1.0 / self.resolution, *q,
+                                  self._keys, self._vals, self.block_keys, self.cells, self._n)
+                if done < chunk:
+                    self._grow()
+            self._scan_id += chunk
+            s += chunk
         self.scans += n_scans
         self.rays += int(scan_starts[-1] - scan_starts[0])
 
@@ -293,12 +314,12 @@ class VoxelMap:
         n = self.block_count
         words = self.cells[:n][:, _XYZ_TO_MORTON]
         shape = (n, BLOCK, BLOCK, BLOCK)
-        return (self.block_keys[:n].copy(), np.ascontiguousarray(words[:, :, 0]).view(np.float32).reshape(shape),
-                (words[:, :, 1] != 0).reshape(shape))
+        lo = (words & 0xFFFF).astype(np.uint16).view(np.int16).astype(np.float32) / np.float32(LO_SCALE)
+        return self.block_keys[:n].copy(), lo.reshape(shape), (words >> 16 != 0).reshape(shape)
 
     def known_voxels(self) -> tuple[np.ndarray, np.ndarray]:
         """(ijk (N, 3) int64 voxel indices, log-odds (N,) float32) of every voxel any beam observed."""
-        return _known(self.block_keys, self.cells.view(np.float32), self.cells, self.block_count, _UNMORTON)
+        return _known(self.block_keys, self.cells, self.block_count, _UNMORTON)
 
     def centers(self, ijk: np.ndarray) -> np.ndarray:
         return (np.asarray(ijk) + 0.5) * self.resolution
@@ -306,7 +327,7 @@ class VoxelMap:
     def lookup(self, ijk: np.ndarray) -> np.ndarray:
         """Log-odds at voxels (N, 3); NaN where unknown."""
         ijk = np.ascontiguousarray(np.asarray(ijk, np.int64).reshape(-1, 3))
-        return _lookup(ijk, self._keys, self._vals, self.cells.view(np.float32), self.cells)
+        return _lookup(ijk, self._keys, self._vals, self.cells)
 
     @classmethod
     def from_blocks(cls, resolution: float, model: SensorModel, block_keys: np.ndarray, logodds: np.ndarray,
@@ -317,42 +338,54 @@ class VoxelMap:
         vm.block_keys[:n] = block_keys
         u = _UNMORTON
         flat = u[:, 0] * BLOCK * BLOCK + u[:, 1] * BLOCK + u[:, 2]  # Morton index → [x, y, z] index
-        vm.cells[:n, :, 0] = np.ascontiguousarray(logodds, np.float32).view(np.uint32).reshape(n, -1)[:, flat]
-        vm.cells[:n, :, 1] = known.reshape(n, -1)[:, flat]
+        q = np.round(np.asarray(logodds, np.float64).reshape(n, -1)[:, flat] * LO_SCALE).astype(np.int64) & 0xFFFF
+        vm.cells[:n] = np.where(known.reshape(n, -1)[:, flat], (1 << 16) | q, 0).astype(np.uint32)
         vm._n[0] = n
         vm._keys, vm._vals = _rehash(vm.block_keys, n, vm._keys.shape[0])
         vm.scans = 1
+        vm._scan_id = 1
         return vm
 
 
 @numba.njit(cache=True)
-def _lookup(ijk, keys, vals, logodds, stamps):
+def _lookup(ijk, keys, vals, cells):
     out = np.full(ijk.shape[0], np.nan, np.float32)
     for i in range(ijk.shape[0]):
         vx, vy, vz = ijk[i, 0], ijk[i, 1], ijk[i, 2]
         b = _find(keys, vals, _pack(vx >> BLOCK_BITS, vy >> BLOCK_BITS, vz >> BLOCK_BITS))
         if b >= 0:
-            li = _local(vx, vy, vz)
-            if stamps[b, li, 1] != 0:
-                out[i] = logodds[b, li, 0]
+            w = cells[b, _local(vx, vy, vz)]
+            if (w >> 16) != 0:
+                out[i] = _q(w) / LO_SCALE
     return out
 
 
 @numba.njit(cache=True)
-def _known(block_keys, logodds, stamps, n, unmorton):
+def _known(block_keys, cells, n, unmorton):
     count = 0
     for b in range(n):
         for i in range(BLOCK_VOXELS):
-            if stamps[b, i, 1] != 0:
+            if (cells[b, i] >> 16) != 0:
                 count += 1
     ijk = np.empty((count, 3), np.int64)
     lo = np.empty(count, np.float32)
     c = 0
     for b in range(n):
         for i in range(BLOCK_VOXELS):
-            if stamps[b, i, 1] != 0:
+            w = cells[b, i]
+            if (w >> 16) != 0:
                 for a in range(3):
                     ijk[c, a] = block_keys[b, a] * BLOCK + unmorton[i, a]
-                lo[c] = logodds[b, i, 0]
+                lo[c] = _q(w) / LO_SCALE
                 c += 1
     return ijk, lo
+
+
+@numba.njit(cache=True)
+def _age(cells, n):
+    """Set every observed voxel's scan id to 1 (ids are about to restart at 2)."""
+    for b in range(n):
+        for i in range(BLOCK_VOXELS):
+            w = cells[b, i]
+            if (w >> 16) != 0:
+                cells[b, i] = np.uint32((1 << 16) | (w & 0xFFFF))

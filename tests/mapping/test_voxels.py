@@ -10,7 +10,9 @@ from hypothesis import strategies as st
 
 from auvpost.io.exports import write_octomap_bt
 from auvpost.mapping.store import load_map, save_map
-from auvpost.mapping.voxels import SensorModel, VoxelMap, logodds, traverse
+from auvpost.mapping.voxels import LO_SCALE, SCAN_IDS, SensorModel, VoxelMap, logodds, traverse
+
+STEP = 1.0 / LO_SCALE  # the map keeps log-odds in fixed point: each update is exact to one step
 
 OCTOMAP = SensorModel.from_probabilities(0.7, 0.4, 0.1192, 0.971)
 
@@ -60,11 +62,11 @@ def test_log_odds_hand_values():
     for _ in range(2):  # two scans of one ray: voxels 0–2 missed twice, voxel 3 hit twice
         vm.integrate(o, e, np.array([True]), np.array([0, 1]))
     got = vm.lookup(np.array([[0, 0, 0], [2, 0, 0], [3, 0, 0], [4, 0, 0]]))
-    np.testing.assert_allclose(got[:3], [2 * OCTOMAP.miss, 2 * OCTOMAP.miss, 2 * OCTOMAP.hit], rtol=1e-6)
+    np.testing.assert_allclose(got[:3], [2 * OCTOMAP.miss, 2 * OCTOMAP.miss, 2 * OCTOMAP.hit], atol=2 * STEP)
     assert np.isnan(got[3])
     for _ in range(10):  # clamping
         vm.integrate(o, e, np.array([True]), np.array([0, 1]))
-    np.testing.assert_allclose(vm.lookup(np.array([[0, 0, 0], [3, 0, 0]])), [OCTOMAP.lo, OCTOMAP.hi], rtol=1e-6)
+    np.testing.assert_allclose(vm.lookup(np.array([[0, 0, 0], [3, 0, 0]])), [OCTOMAP.lo, OCTOMAP.hi], atol=STEP / 2)
     p = 1 / (1 + np.exp(-(OCTOMAP.hit + OCTOMAP.miss)))
     assert p == pytest.approx(0.7 * 0.4 / (0.7 * 0.4 + 0.3 * 0.6))  # Bayes' rule in probability form
 
@@ -75,7 +77,15 @@ def test_one_update_per_voxel_per_scan_and_hits_win():
     ends = np.array([[5.5, 0.5, 0.5], [5.6, 0.6, 0.5], [2.5, 0.5, 0.5]])  # two rays through voxel 2, one ends there
     vm.integrate(origins, ends, np.array([True, True, True]), np.array([0, 3]))
     got = vm.lookup(np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [5, 0, 0]]))
-    np.testing.assert_allclose(got, [OCTOMAP.miss, OCTOMAP.miss, OCTOMAP.hit, OCTOMAP.hit], rtol=1e-6)
+    np.testing.assert_allclose(got, [OCTOMAP.miss, OCTOMAP.miss, OCTOMAP.hit, OCTOMAP.hit], atol=STEP)
+
+
+def test_scan_ids_wrap_without_losing_updates():
+    vm = VoxelMap(1.0, SensorModel(0.1, -0.1, -1e3, 1e3), initial_blocks=8)
+    vm._scan_id = SCAN_IDS - 2  # three scans before the ids run out
+    o, e = np.array([[0.5, 0.5, 0.5]] * 6), np.array([[2.5, 0.5, 0.5]] * 6)
+    vm.integrate(o, e, np.ones(6, bool), np.arange(7))  # six scans of one ray each, across the wrap
+    np.testing.assert_allclose(vm.lookup(np.array([[0, 0, 0], [2, 0, 0]])), [-0.6, 0.6], atol=6 * STEP)
 
 
 def test_growth_resumes_without_double_counting():
