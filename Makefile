@@ -17,8 +17,7 @@ $(STAMP): pyproject.toml
 # The main job on the bundled sample dive; grows with every step auvpost gains.
 demo: $(STAMP)
 	$(BIN)/auvpost info sample_data/manifold
-	$(BIN)/auvpost map sample_data/manifold --out out/sample
-	@echo "outputs: out/sample/map (summary.json, elevation.png, information.png, map.bt, ...)"
+	$(BIN)/auvpost run pipelines/inspection.yaml sample_data/manifold --out out/sample
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -163,6 +163,59 @@ def map_(
     typer.echo(f"{result.directory} ({'up to date, skipped' if result.skipped else f'{result.seconds:.1f} s'})")
 
 
+@app.command()
+def run(
+    pipeline: Annotated[Path, typer.Argument(help="A pipeline file, e.g. pipelines/survey.yaml.")],
+    dives: Annotated[Optional[list[Path]], typer.Argument(metavar="DIVE...", help="Dive folders or bare logs.")] = None,
+    out: Annotated[Optional[Path], typer.Option("--out", help="Folder of the workspaces, one per dive.")] = None,
+    sets: Annotated[Optional[list[str]], typer.Option("--set", help="Override an option: tag.option=value.")] = None,
+    validate: Annotated[bool, typer.Option("--validate", help="Check the pipeline and stop.")] = False,
+    force: Annotated[bool, typer.Option("--force", help="Redo every stage.")] = False,
+    from_stage: Annotated[Optional[str], typer.Option("--from", help="Redo this stage and those after it.")] = None,
+    engine: Annotated[str, typer.Option(help="serial, process or dask.")] = "serial",
+    workers: Annotated[Optional[int], typer.Option(help="Parallel workers (process / dask).")] = None,
+    scheduler: Annotated[Optional[str], typer.Option(help="Dask scheduler address, tcp://host:8786 "
+                                                          "(default: DASK_SCHEDULER_ADDRESS, else a local cluster).")] = None,
+    memory_limit: Annotated[str, typer.Option(help="Memory limit per Dask worker.")] = "4GiB",
+) -> None:
+    """Run a declared pipeline over dives; finished stages are skipped, a failing dive does not stop the others."""
+    from auvpost.pipeline.errors import PipelineError
+    from auvpost.pipeline.runner import Engine, run_pipeline
+    from auvpost.pipeline.spec import load_pipeline
+
+    try:
+        spec = load_pipeline(pipeline, sets=sets or [])
+        if validate:
+            typer.echo(f"{pipeline}: valid ({', '.join(s.tag for s in spec.stages)})")
+            return
+        if not dives or out is None:
+            raise PipelineError("give at least one DIVE and --out", hint="auvpost run PIPELINE DIVE... --out DIR")
+        try:
+            mode = Engine(engine)
+        except ValueError:
+            raise PipelineError(f"unknown engine '{engine}'", hint="serial, process or dask") from None
+        outcomes = run_pipeline(spec, dives, out, engine=mode, force=force, from_stage=from_stage, workers=workers,
+                                scheduler=scheduler, memory_limit=memory_limit, quiet=not progress.enabled())
+    except PipelineError as err:
+        if _state["debug"]:
+            raise
+        for problem in err.problems:
+            typer.echo(f"error: {problem}" + (f" — {err.hint}" if err.hint and len(err.problems) == 1 else ""), err=True)
+        raise typer.Exit(2) from None
+    table = Table("dive", *[s.tag for s in spec.stages], title=f"pipeline {spec.name}")
+    for o in outcomes:
+        table.add_row(o.dive, *[f"{s.status} {s.seconds:.1f} s" if s.status in ("done", "skipped") else s.status
+                                for s in o.stages])
+    Console().print(table)
+    for o in outcomes:
+        for s in o.stages:
+            if s.error:
+                typer.echo(f"error: {o.dive}: {s.stage}: {s.error}", err=True)
+    typer.echo(str(out / "run_summary.json"))
+    if any(o.failed for o in outcomes):
+        raise typer.Exit(1)
+
+
 def main() -> None:
     app()
 

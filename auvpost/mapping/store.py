@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -20,11 +21,15 @@ def save_map(path: Path, vm: VoxelMap, *, frame: str) -> None:
     keys, lo, known = vm.blocks()
     lo = np.where(known, lo, np.nan).astype(np.float32)
     m = vm.model
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, format=np.array(FORMAT), resolution=np.array(vm.resolution), frame=np.array(frame),
-                                origin=np.zeros(3), block_size=np.array(BLOCK), block_keys=keys, logodds=lo,
-                                sensor_model=np.array([m.hit, m.miss, m.lo, m.hi]))
+    arrays = {"format": np.array(FORMAT), "resolution": np.array(vm.resolution), "frame": np.array(frame),
+              "origin": np.zeros(3), "block_size": np.array(BLOCK), "block_keys": keys, "logodds": lo,
+              "sensor_model": np.array([m.hit, m.miss, m.lo, m.hi])}
+    with atomic_path(path) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name, arr in arrays.items():  # np.savez, but with fixed entry dates: the same map gives the same bytes
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            with zf.open(info, "w") as fh:
+                np.lib.format.write_array(fh, np.asanyarray(arr), allow_pickle=False)
 
 
 def load_map(path: Path) -> tuple[VoxelMap, str]:

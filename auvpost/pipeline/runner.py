@@ -1,0 +1,131 @@
+"""The runner: every dive through every stage, skipping finished stages (the workspace markers), a failing dive
+never stopping the others; engines: serial, a local process pool, or Dask distributed."""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from enum import StrEnum
+from pathlib import Path
+
+import yaml
+
+from auvpost.config import load_config
+from auvpost.errors import AuvpostError
+from auvpost.io.dive import DiveInput
+from auvpost.io.workspace import Workspace, write_json, write_text
+from auvpost.pipeline.errors import PipelineError
+from auvpost.pipeline.spec import Pipeline
+from auvpost.pipeline.stages import STAGES
+
+
+class Engine(StrEnum):
+    SERIAL = "serial"
+    PROCESS = "process"
+    DASK = "dask"
+
+
+@dataclass
+class StageOutcome:
+    stage: str
+    status: str  # done, skipped or failed
+    seconds: float = 0.0
+    error: str = ""
+
+
+@dataclass
+class DiveOutcome:
+    dive: str
+    workspace: str
+    stages: list[StageOutcome] = field(default_factory=list)
+
+    @property
+    def failed(self) -> bool:
+        return any(s.status == "failed" for s in self.stages)
+
+
+def dive_name(path: Path) -> str:
+    path = Path(path)
+    return path.name if path.is_dir() else path.stem
+
+
+def run_dive(pipeline: Pipeline, dive_path: str, out_dir: str, force: bool = False, from_stage: str | None = None,
+             quiet: bool = True) -> DiveOutcome:
+    """Run one dive through the pipeline (a module-level function, so that process and Dask workers can run it)."""
+    from auvpost import progress
+    progress.set_quiet(quiet)
+    name = dive_name(Path(dive_path))
+    ws = Workspace(Path(out_dir) / name)
+    outcome = DiveOutcome(name, str(ws.root))
+    start = pipeline.index_of(from_stage) if from_stage else len(pipeline.stages)
+    try:
+        dive = DiveInput.resolve(Path(dive_path))
+        base = load_config(dive_dir=dive.folder)
+    except AuvpostError as err:
+        outcome.stages = [StageOutcome(s.tag, "failed", 0.0, err.one_line()) for s in pipeline.stages]
+        return outcome
+    for k, stage in enumerate(pipeline.stages):
+        t0 = time.perf_counter()
+        try:
+            cfg = pipeline.config_for(base, stage)
+            result = STAGES[stage.type].action(dive, ws, cfg, force=force or k >= start)
+            outcome.stages.append(StageOutcome(stage.tag, "skipped" if result.skipped else "done",
+                                               round(time.perf_counter() - t0, 3)))
+        except AuvpostError as err:
+            outcome.stages.append(StageOutcome(stage.tag, "failed", round(time.perf_counter() - t0, 3), err.one_line()))
+            outcome.stages += [StageOutcome(s.tag, "not run") for s in pipeline.stages[k + 1:]]
+            break
+        if not quiet:
+            print(f"{name}: {stage.tag} {outcome.stages[-1].status} ({outcome.stages[-1].seconds:.1f} s)", file=sys.stderr)
+    return outcome
+
+
+def _dask_client(scheduler: str | None, workers: int | None, memory_limit: str):
+    from distributed import Client, LocalCluster
+    address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
+    if address:
+        try:
+            return Client(address, timeout="5s"), None
+        except (OSError, TimeoutError) as err:
+            raise PipelineError(f"cannot reach the Dask scheduler at {address}: {err}".splitlines()[0],
+                                hint="check the address (tcp://host:8786) and that the scheduler runs") from None
+    cluster = LocalCluster(n_workers=workers or 2, threads_per_worker=1, processes=True, memory_limit=memory_limit,
+                           dashboard_address=None)
+    return Client(cluster), cluster
+
+
+def run_pipeline(pipeline: Pipeline, dives: list[Path], out: Path, *, engine: Engine = Engine.SERIAL, force: bool = False,
+                 from_stage: str | None = None, workers: int | None = None, scheduler: str | None = None,
+                 memory_limit: str = "4GiB", quiet: bool = True) -> list[DiveOutcome]:
+    """Run every dive; saves the resolved pipeline and the summary (run_summary.json) in `out`."""
+    missing = [str(d) for d in dives if not Path(d).exists()]
+    if missing:
+        raise PipelineError(f"dive {missing[0]} does not exist", problems=[f"dive {m} does not exist" for m in missing])
+    names = [dive_name(d) for d in dives]
+    if len(set(names)) != len(names):
+        raise PipelineError("two dives have the same name; their workspaces would collide", hint="rename one")
+    if from_stage:
+        pipeline.index_of(from_stage)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_text(out / "pipeline.resolved.yaml", yaml.safe_dump(pipeline.resolved(), sort_keys=False))
+    args = [(pipeline, str(d), str(out), force, from_stage) for d in dives]
+    if engine is Engine.SERIAL:
+        outcomes = [run_dive(*a, quiet=quiet) for a in args]
+    elif engine is Engine.PROCESS:
+        with ProcessPoolExecutor(max_workers=workers or os.cpu_count()) as pool:
+            outcomes = list(pool.map(run_dive, *zip(*args)))
+    else:
+        client, cluster = _dask_client(scheduler, workers, memory_limit)
+        try:
+            outcomes = client.gather([client.submit(run_dive, *a, pure=False) for a in args])
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    write_json(out / "run_summary.json", {"pipeline": pipeline.name, "engine": engine.value,
+                                         "dives": [asdict(o) for o in outcomes]})
+    return outcomes

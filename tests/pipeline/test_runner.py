@@ -1,0 +1,126 @@
+"""`auvpost run`: declared pipelines over dives — validation, skips, failures, kill and resume, engines."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import REPO, SAMPLE
+from tests.helpers import assert_clean_error, run_cli
+
+TIMING_KEYS = {"seconds", "seconds_integration", "rays_per_second", "peak_memory_mb"}
+
+
+def outputs(ws: Path) -> dict[str, object]:
+    """Every output file of a workspace, timing fields and markers left out (they differ from run to run)."""
+    out = {}
+    for p in sorted(ws.rglob("*")):
+        if not p.is_file() or p.name == ".done.json":
+            continue
+        rel = str(p.relative_to(ws))
+        if p.name in ("summary.json",):
+            out[rel] = {k: v for k, v in json.loads(p.read_text()).items() if k not in TIMING_KEYS}
+        else:
+            out[rel] = p.read_bytes()
+    return out
+
+
+def test_validation_reports_every_problem(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("stages:\n  - type: mapp\n  - type: map\n    options: {resolutoin: 1}\n"
+                   "  - {type: map, tag: m2, options: {resolution: fine}}\n")
+    result = run_cli("run", bad, "--validate")
+    assert result.exit_code == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 3 and all(line.startswith("error:") for line in lines)
+    assert "unknown type 'mapp'" in lines[0] and "resolutoin" in lines[1] and "expected float" in lines[2]
+    assert "Traceback" not in result.stderr
+    corrupt = tmp_path / "corrupt.yaml"
+    corrupt.write_text("stages: [unclosed\n")
+    assert_clean_error(run_cli("run", corrupt, "--validate"), "not valid YAML")
+    ok = run_cli("run", REPO / "pipelines" / "inspection.yaml", "--validate")
+    assert ok.exit_code == 0 and "valid" in ok.stdout
+    assert_clean_error(run_cli("run", REPO / "pipelines" / "survey.yaml", tmp_path / "no_dive", "--out", tmp_path / "o"),
+                       "does not exist")
+    assert_clean_error(run_cli("run", REPO / "pipelines" / "survey.yaml", SAMPLE, "--out", tmp_path / "o",
+                               "--set", "nope.resolution=1"), "--set")
+
+
+def test_unreachable_scheduler(tmp_path):
+    result = run_cli("run", REPO / "pipelines" / "survey.yaml", SAMPLE, "--out", tmp_path, "--engine", "dask",
+                     "--scheduler", "tcp://127.0.0.1:9")
+    assert_clean_error(result, "cannot reach the Dask scheduler")
+
+
+def test_sample_pipeline_skips_forces_and_restarts_from_a_stage(tmp_path):
+    pipe = REPO / "pipelines" / "inspection.yaml"
+    first = run_cli("run", pipe, SAMPLE, "--out", tmp_path)
+    assert first.exit_code == 0, first.stderr
+    summary = json.loads((tmp_path / "run_summary.json").read_text())
+    assert [s["status"] for s in summary["dives"][0]["stages"]] == ["done", "done"]
+    assert (tmp_path / "pipeline.resolved.yaml").exists()
+    detections = json.loads((tmp_path / "manifold" / "map" / "detections.json").read_text())["detections"]
+    assert [d["matched_object"] for d in detections] == ["manifold_1"]
+    run_cli("run", pipe, SAMPLE, "--out", tmp_path)
+    assert [s["status"] for s in json.loads((tmp_path / "run_summary.json").read_text())["dives"][0]["stages"]] == ["skipped", "skipped"]
+    run_cli("run", pipe, SAMPLE, "--out", tmp_path, "--from", "map")
+    assert [s["status"] for s in json.loads((tmp_path / "run_summary.json").read_text())["dives"][0]["stages"]] == ["skipped", "done"]
+    changed = run_cli("run", pipe, SAMPLE, "--out", tmp_path, "--set", "map.resolution=0.25")
+    assert changed.exit_code == 0
+    assert json.loads((tmp_path / "manifold" / "map" / "summary.json").read_text())["resolution"] == 0.25
+
+
+def test_a_failing_dive_does_not_stop_the_others(tmp_path, survey_dives):
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    data = (survey_dives["flat"] / "dive.mcap").read_bytes()
+    (broken / "dive.mcap").write_bytes(data[: len(data) // 3])
+    result = run_cli("run", REPO / "pipelines" / "survey.yaml", broken, survey_dives["flat"], "--out", tmp_path / "out",
+                     "--set", "map.resolution=0.25")
+    assert result.exit_code == 1
+    dives = {d["dive"]: [s["status"] for s in d["stages"]] for d in json.loads((tmp_path / "out" / "run_summary.json").read_text())["dives"]}
+    assert dives == {"broken": ["failed", "not run"], "flat": ["done", "done"]}
+    assert "error: broken: ingest:" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_killed_run_resumes_and_matches_an_uninterrupted_one(tmp_path, survey_dives):
+    dive = survey_dives["manifold"]
+    args = [sys.executable, "-m", "auvpost.cli.main", "--quiet", "run", str(REPO / "pipelines" / "survey.yaml"), str(dive)]
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    subprocess.run(args + ["--out", str(tmp_path / "clean")], check=True, env=env, capture_output=True)
+    killed = tmp_path / "killed"
+    proc = subprocess.Popen(args + ["--out", str(killed)], env=env, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    partial = killed / dive.name / ".map.partial"
+    deadline = time.time() + 120
+    while not partial.exists() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    assert partial.exists(), "the run finished before it could be killed"
+    time.sleep(0.5)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (killed / dive.name / "map").exists()  # nothing half-written in place
+    resumed = subprocess.run(args + ["--out", str(killed)], env=env, capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    stages = json.loads((killed / "run_summary.json").read_text())["dives"][0]["stages"]
+    assert [s["status"] for s in stages] == ["skipped", "done"]  # only the unfinished stage is redone
+    assert outputs(killed / dive.name) == outputs(tmp_path / "clean" / dive.name)
+
+
+def test_dask_and_serial_give_identical_outputs(tmp_path, survey_dives):
+    dives = [survey_dives["flat"], survey_dives["manifold"]]
+    pipe = REPO / "pipelines" / "survey.yaml"
+    serial = run_cli("run", pipe, *dives, "--out", tmp_path / "serial", "--set", "map.resolution=0.2")
+    assert serial.exit_code == 0, serial.stderr
+    dask = run_cli("run", pipe, *dives, "--out", tmp_path / "dask", "--set", "map.resolution=0.2", "--engine", "dask",
+                   "--workers", "2", "--memory-limit", "3GiB")
+    assert dask.exit_code == 0, dask.stderr
+    for d in dives:
+        assert outputs(tmp_path / "dask" / d.name) == outputs(tmp_path / "serial" / d.name)
