@@ -114,13 +114,15 @@ def test_killed_run_resumes_and_matches_an_uninterrupted_one(tmp_path, survey_di
     assert outputs(killed / dive.name) == outputs(tmp_path / "clean" / dive.name)
 
 
-def test_dask_and_serial_give_identical_outputs(tmp_path, survey_dives):
+@pytest.mark.parametrize("engine", ["dask", "process"])
+def test_parallel_engines_give_the_serial_outputs(tmp_path, survey_dives, engine):
     dives = [survey_dives["flat"], survey_dives["manifold"]]
     pipe = REPO / "pipelines" / "survey.yaml"
     serial = run_cli("run", pipe, *dives, "--out", tmp_path / "serial", "--set", "map.resolution=0.2")
     assert serial.exit_code == 0, serial.stderr
-    dask = run_cli("run", pipe, *dives, "--out", tmp_path / "dask", "--set", "map.resolution=0.2", "--engine", "dask",
-                   "--workers", "2", "--memory-limit", "3GiB")
-    assert dask.exit_code == 0, dask.stderr
+    extra = ["--memory-limit", "3GiB"] if engine == "dask" else []
+    parallel = run_cli("run", pipe, *dives, "--out", tmp_path / engine, "--set", "map.resolution=0.2", "--engine", engine,
+                       "--workers", "2", *extra)
+    assert parallel.exit_code == 0, parallel.stderr
     for d in dives:
-        assert outputs(tmp_path / "dask" / d.name) == outputs(tmp_path / "serial" / d.name)
+        assert outputs(tmp_path / engine / d.name) == outputs(tmp_path / "serial" / d.name)
