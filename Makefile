@@ -7,8 +7,9 @@ STAMP := $(VENV)/.installed
 .PHONY: demo test bench clean-venv
 
 $(STAMP): pyproject.toml
-	@if [ "$$(id -u)" = 0 ] && ! ldconfig -p | grep -q libusb-1.0; then \
-	  apt-get update -q && apt-get install -y -q libusb-1.0-0; fi
+	@# system packages: libusb-1.0 for open3d; chromium to check the HTML report in the tests
+	@if [ "$$(id -u)" = 0 ] && { ! ldconfig -p | grep -q libusb-1.0 || ! command -v chromium >/dev/null; }; then \
+	  apt-get update -q && apt-get install -y -q libusb-1.0-0 chromium; fi
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -e '.[test,bench]'

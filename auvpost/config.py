@@ -18,6 +18,7 @@ import yaml
 from auvpost.errors import ConfigError
 from auvpost.io.bag import ReadOptions
 from auvpost.mapping.config import MapConfig
+from auvpost.report.config import ReportConfig
 from auvpost.sim.config import SimConfig
 
 DIVE_CONFIG_NAME = "auvpost.yaml"
@@ -29,6 +30,7 @@ class Config:
 
     ingest: ReadOptions = field(default_factory=ReadOptions)  # how the log is read
     map: MapConfig = field(default_factory=MapConfig)  # occupancy, elevation, information maps, detection
+    report: ReportConfig = field(default_factory=ReportConfig)  # the HTML report
     sim: SimConfig = field(default_factory=SimConfig)  # the dive simulator
 
 

@@ -6,3 +6,4 @@ stages:
   - type: map
     options:
       resolution: 0.1
+  - type: report            # WS/<dive>/report/report.html, self-contained

@@ -212,8 +212,34 @@ def run(
             if s.error:
                 typer.echo(f"error: {o.dive}: {s.stage}: {s.error}", err=True)
     typer.echo(str(out / "run_summary.json"))
+    for o in outcomes:  # the reports last: what a user opens next
+        report = Path(o.workspace) / "report" / "report.html"
+        if report.exists() and any(s.status in ("done", "skipped") and s.stage == "report" for s in o.stages):
+            typer.echo(f"report: {report}")
     if any(o.failed for o in outcomes):
         raise typer.Exit(1)
+
+
+@app.command()
+@guarded
+def report(
+    workspaces: Annotated[list[Path], typer.Argument(metavar="WS...", help="Workspaces of one or more dives.")],
+    out: Annotated[Path, typer.Option("--out", help="Folder of the report (its report/ step).")],
+    force: Annotated[bool, typer.Option("--force", help="Redo the report even if it is up to date.")] = False,
+    config: ConfigOpt = None,
+) -> None:
+    """One self-contained HTML report (and report.json) of one dive, or of a campaign of several."""
+    from auvpost.config import load_config
+    from auvpost.io.workspace import Workspace
+    from auvpost.report.action import run as run_report
+    from auvpost.report.errors import ReportError
+
+    missing = [str(w) for w in workspaces if not w.is_dir()]
+    if missing:
+        raise ReportError(f"workspace {missing[0]} does not exist", hint="give folders written by auvpost run / map")
+    cfg = load_config(config_file=config).report
+    result = run_report([Workspace(w) for w in workspaces], Workspace(out), cfg, force=force)
+    typer.echo(str(result.directory / "report.html"))
 
 
 def main() -> None:

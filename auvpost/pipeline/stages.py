@@ -6,26 +6,52 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from auvpost.config import Config, as_dict
+from auvpost.geometry import yaw_of
 from auvpost.io.bag import DiveLog
 from auvpost.io.dive import DiveInput
 from auvpost.io.info import log_info
-from auvpost.io.workspace import StepResult, Workspace, write_json
+from auvpost.io.nav import GapPolicy, NavTrack
+from auvpost.io.workspace import StepResult, Workspace, write_json, write_text
+
+
+def _write_track(path: Path, times: np.ndarray, positions: np.ndarray, quats: np.ndarray) -> None:
+    yaw = np.degrees(yaw_of(quats))
+    rows = ["t,x,y,z,yaw_deg"] + [f"{t:.3f},{p[0]:.4f},{p[1]:.4f},{p[2]:.4f},{y:.3f}" for t, p, y in zip(times, positions, yaw)]
+    write_text(path, "\n".join(rows) + "\n")
 
 
 def run_ingest(dive: DiveInput, workspace: Workspace, config: Config, *, force: bool = False) -> StepResult:
-    """The `ingest` stage: read the whole log once, check it, and keep its summary (WS/ingest/info.json)."""
+    """The `ingest` stage: read the whole log once, check it, keep its summary (info.json), the navigation track
+    (navigation.csv) and, for a simulated dive, the true track at the same times (truth.csv)."""
+    inputs = {"log": dive.log}
+    if dive.truth is not None:
+        inputs["truth"] = dive.truth / "trajectory.csv"
+
     def build(out: Path) -> None:
         with DiveLog(dive.log, options=config.ingest) as log:
             write_json(out / "info.json", log_info(log))
+            track = log.nav_track()
+        _write_track(out / "navigation.csv", track.times, track.positions, track.orientations)
+        if dive.truth is not None:
+            rows = np.loadtxt(dive.truth / "trajectory.csv", delimiter=",", skiprows=1)
+            truth = NavTrack(rows[:, 0], rows[:, 1:4], rows[:, 4:8], np.full((len(rows), 6, 6), np.nan), max_gap=1.0)
+            pos, quat, ok = truth.interpolate(track.times, policy=GapPolicy.SKIP)
+            _write_track(out / "truth.csv", track.times[ok], pos[ok], quat[ok])
 
-    return workspace.run_step("ingest", inputs={"log": dive.log}, config={"ingest": as_dict(config.ingest)},
-                              build=build, force=force)
+    return workspace.run_step("ingest", inputs=inputs, config={"ingest": as_dict(config.ingest)}, build=build, force=force)
 
 
 def run_map(dive: DiveInput, workspace: Workspace, config: Config, *, force: bool = False) -> StepResult:
     from auvpost.mapping.action import run
     return run(dive, workspace, config, force=force)
+
+
+def run_report(dive: DiveInput, workspace: Workspace, config: Config, *, force: bool = False) -> StepResult:
+    from auvpost.report.action import run
+    return run([workspace], workspace, config.report, force=force)
 
 
 @dataclass(frozen=True)
@@ -38,4 +64,5 @@ class StageType:
 STAGES: dict[str, StageType] = {
     "ingest": StageType("ingest", run_ingest, "read and check the log; options: the ingest section"),
     "map": StageType("map", run_map, "voxel, elevation and information maps, detections; options: the map section"),
+    "report": StageType("report", run_report, "the dive's self-contained HTML report; options: the report section"),
 }

@@ -1,0 +1,167 @@
+"""`auvpost report WS...`: one self-contained HTML page (figures embedded as data URIs, no script, no network)
+and report.json with the same content; with several workspaces, a campaign table compares the dives first."""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+from pathlib import Path
+
+import numpy as np
+import tifffile
+
+from auvpost.config import as_dict
+from auvpost.io.workspace import MARKER, StepResult, Workspace, write_json, write_text
+from auvpost.report import figures
+from auvpost.report.config import ReportConfig
+from auvpost.report.errors import ReportError
+
+STEP = "report"
+STEPS = ("ingest", "map")
+
+
+def _load_json(path: Path) -> dict | None:
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def _grid(path: Path) -> np.ndarray:
+    return tifffile.imread(path)[::-1]  # files are north-up; figures want row 0 south
+
+
+def _slices(map_dir: Path, summary: dict, count: int):
+    """Occupancy states on horizontal planes from the seabed up through the tallest detection."""
+    from auvpost.mapping.store import load_map
+    from auvpost.mapping.voxels import logodds
+    vm, _ = load_map(map_dir / "voxels.npz")
+    g = summary["elevation_grid"]
+    res = vm.resolution
+    rows, cols = g["shape"]
+    i0, j0 = int(round(g["x0"] / res)), int(round(g["y0"] / res))
+    elevation = _grid(map_dir / "elevation.tif")
+    ground = float(np.nanmedian(elevation))
+    top = max([d["bbox_max"][2] for d in summary["detections"]] + [ground + 1.0])
+    extent = (g["x0"], g["x0"] + cols * res, g["y0"], g["y0"] + rows * res)
+    jj, ii = np.mgrid[j0:j0 + rows, i0:i0 + cols]
+    out = []
+    for z in np.linspace(ground + 0.3, top - 0.2, count):
+        k = int(np.floor(z / res))
+        lo = vm.lookup(np.stack([ii.ravel(), jj.ravel(), np.full(ii.size, k)], axis=1)).reshape(rows, cols)
+        state = np.where(np.isnan(lo), 0, np.where(lo > logodds(0.5), 2, 1))
+        out.append((float(z), state, extent))
+    return out
+
+
+def dive_section(ws: Workspace, cfg: ReportConfig) -> dict:
+    """Everything the report shows of one workspace: numbers and figures (PNG bytes)."""
+    info = _load_json(ws.step_dir("ingest") / "info.json")
+    summary = _load_json(ws.step_dir("map") / "summary.json")
+    if info is None and summary is None:
+        raise ReportError(f"workspace {ws.root} has no finished step to report", hint="run `auvpost run` or `auvpost map` first")
+    section: dict = {"name": ws.root.name, "workspace": str(ws.root), "figures": {}, "timings": {}}
+    for step in STEPS:
+        marker = ws.marker(step)
+        if marker:
+            section["timings"][step] = marker.get("seconds", 0.0)
+    detections = summary["detections"] if summary else []
+    if info:
+        section["dive"] = {k: info[k] for k in ("path", "duration_s", "messages")}
+        section["topics"] = info["topics"]
+        nav_path = ws.step_dir("ingest") / "navigation.csv"
+        if nav_path.exists():
+            nav = np.loadtxt(nav_path, delimiter=",", skiprows=1, ndmin=2)
+            truth_path = ws.step_dir("ingest") / "truth.csv"
+            truth = np.loadtxt(truth_path, delimiter=",", skiprows=1, ndmin=2) if truth_path.exists() else None
+            section["figures"]["trajectory"] = figures.trajectory(nav, truth, detections, cfg.dpi)
+            if truth is not None and len(truth) == len(nav):
+                err = np.hypot(nav[:, 1] - truth[:, 1], nav[:, 2] - truth[:, 2])
+                section["nav_error_vs_truth_m"] = {"median": float(np.median(err)), "p95": float(np.percentile(err, 95)),
+                                                   "max": float(err.max())}
+                section["figures"]["navigation error"] = figures.nav_error(nav, truth, cfg.dpi)
+    if summary:
+        keys = ("resolution", "rays_integrated", "voxels_occupied", "voxels_free", "nav_sigma_m", "seconds", "peak_memory_mb")
+        section["map"] = {k: summary[k] for k in keys}
+        section["detections"] = detections
+        g = summary["elevation_grid"]
+        rows, cols = g["shape"]
+        extent = (g["x0"], g["x0"] + cols * g["resolution"], g["y0"], g["y0"] + rows * g["resolution"])
+        map_dir = ws.step_dir("map")
+        section["figures"]["elevation"] = figures.grid(_grid(map_dir / "elevation.tif"), extent, "elevation", "z (m)", detections, cfg.dpi)
+        section["figures"]["information"] = figures.grid(_grid(map_dir / "information.tif"), extent, "information I = B * G",
+                                                         "I", detections, cfg.dpi)
+        section["figures"]["occupancy slices"] = figures.occupancy_slices(_slices(map_dir, summary, cfg.occupancy_slices), cfg.dpi)
+    if section["timings"]:
+        section["figures"]["timings"] = figures.timings(section["timings"], cfg.dpi)
+    return section
+
+
+def _img(png: bytes, alt: str) -> str:
+    return f'<figure><img alt="{html.escape(alt)}" src="data:image/png;base64,{base64.b64encode(png).decode()}"><figcaption>{html.escape(alt)}</figcaption></figure>'
+
+
+def _table(header: list[str], rows: list[list[object]]) -> str:
+    head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(_fmt(v))}</td>" for v in r) + "</tr>" for r in rows)
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _fmt(v: object) -> str:
+    if isinstance(v, float):
+        return f"{v:.3f}"
+    if isinstance(v, list):
+        return ", ".join(_fmt(x) for x in v)
+    return "—" if v is None else str(v)
+
+
+CSS = """body{font-family:sans-serif;margin:2em auto;max-width:1100px;color:#222}h1{border-bottom:2px solid #246}
+table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:3px 8px;font-size:90%}
+th{background:#eef}figure{display:inline-block;margin:0.5em}img{max-width:1000px}figcaption{font-size:85%;color:#555}"""
+
+
+def render_html(sections: list[dict]) -> str:
+    parts = [f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>auvpost report</title><style>{CSS}</style></head><body>",
+             "<h1>auvpost report</h1>"]
+    if len(sections) > 1:
+        parts.append("<h2>Campaign</h2>")
+        parts.append(_table(["dive", "duration s", "rays", "detections", "matched", "nav σ m"], [
+            [s["name"], s.get("dive", {}).get("duration_s"), s.get("map", {}).get("rays_integrated"),
+             len(s.get("detections", [])), [d["matched_object"] for d in s.get("detections", [])],
+             s.get("map", {}).get("nav_sigma_m")] for s in sections]))
+    for s in sections:
+        parts.append(f"<h2>Dive {html.escape(s['name'])}</h2>")
+        if "dive" in s:
+            parts.append(_table(["log", "duration s", "messages"], [[s["dive"]["path"], s["dive"]["duration_s"], s["dive"]["messages"]]]))
+            parts.append(_table(["topic", "type", "count", "rate Hz", "role"],
+                                [[t["topic"], t["type"], t["count"], t["rate_hz"], t["role"]] for t in s["topics"]]))
+        if "nav_error_vs_truth_m" in s:
+            e = s["nav_error_vs_truth_m"]
+            parts.append(_table(["navigation error vs truth", "median m", "p95 m", "max m"], [["horizontal", e["median"], e["p95"], e["max"]]]))
+        if "map" in s:
+            parts.append("<h3>Map</h3>" + _table(list(s["map"]), [list(s["map"].values())]))
+            parts.append(_table(["detection", "centroid", "height m", "area m²", "score", "matched object"],
+                                [[d["id"], d["centroid"], d["height"], d["area"], d["score"], d["matched_object"]]
+                                 for d in s["detections"]]))
+        parts += [_img(png, name) for name, png in s["figures"].items()]
+        if s["timings"]:
+            parts.append(_table(["step", "seconds"], [[k, v] for k, v in s["timings"].items()]))
+    parts.append("</body></html>")
+    return "\n".join(parts)
+
+
+def run(workspaces: list[Workspace], target: Workspace, cfg: ReportConfig, *, force: bool = False) -> StepResult:
+    """Write target/report/report.html and report.json for the workspaces."""
+    inputs = {f"{ws.root.name}/{step}": ws.step_dir(step) / MARKER for ws in workspaces for step in STEPS
+              if (ws.step_dir(step) / MARKER).exists()}
+    if not inputs:
+        raise ReportError("nothing to report: no finished step in " + ", ".join(str(w.root) for w in workspaces),
+                          hint="run `auvpost run` or `auvpost map` first")
+
+    def build(out: Path) -> None:
+        sections = [dive_section(ws, cfg) for ws in workspaces]
+        write_text(out / "report.html", render_html(sections))
+        for s in sections:
+            s["figures"] = {k: base64.b64encode(v).decode() for k, v in s["figures"].items()}
+        write_json(out / "report.json", {"dives": sections})
+
+    return target.run_step(STEP, inputs=inputs, config={"report": as_dict(cfg)},
+                           build=build, force=force)

@@ -1,0 +1,82 @@
+"""Figures of the report, drawn with matplotlib off-screen, returned as PNG bytes."""
+
+from __future__ import annotations
+
+import io
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def _png(fig, dpi: int) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def trajectory(nav: np.ndarray, truth: np.ndarray | None, detections: list[dict], dpi: int) -> bytes:
+    """Top view of the navigation track (and the true one), with the detected objects."""
+    fig, ax = plt.subplots(figsize=(7, 6))
+    ax.plot(nav[:, 1], nav[:, 2], lw=1.0, label="navigation")
+    if truth is not None and len(truth):
+        ax.plot(truth[:, 1], truth[:, 2], lw=0.8, ls="--", label="truth")
+    for d in detections:
+        (x0, y0), (x1, y1) = d["bbox_min"][:2], d["bbox_max"][:2]
+        ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec="red", lw=1.5))
+        ax.annotate(d.get("matched_object") or d["id"], (x1, y1), fontsize=8, color="red")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x east (m)")
+    ax.set_ylabel("y north (m)")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    return _png(fig, dpi)
+
+
+def nav_error(nav: np.ndarray, truth: np.ndarray, dpi: int) -> bytes:
+    """Horizontal and vertical navigation error against the truth over time."""
+    t = nav[:, 0] - nav[0, 0]
+    fig, ax = plt.subplots(figsize=(7, 3))
+    ax.plot(t, np.hypot(nav[:, 1] - truth[:, 1], nav[:, 2] - truth[:, 2]), lw=0.8, label="horizontal")
+    ax.plot(t, np.abs(nav[:, 3] - truth[:, 3]), lw=0.8, label="vertical")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("error (m)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return _png(fig, dpi)
+
+
+def grid(values: np.ndarray, extent: tuple[float, float, float, float], title: str, unit: str, detections: list[dict],
+         dpi: int) -> bytes:
+    """A raster (row 0 south) with the detections boxed."""
+    fig, ax = plt.subplots(figsize=(7, 6))
+    im = ax.imshow(values, origin="lower", extent=extent, cmap="viridis")
+    fig.colorbar(im, ax=ax, label=unit, shrink=0.8)
+    for d in detections:
+        (x0, y0), (x1, y1) = d["bbox_min"][:2], d["bbox_max"][:2]
+        ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec="red", lw=1.5))
+    ax.set_title(title)
+    ax.set_xlabel("x east (m)")
+    ax.set_ylabel("y north (m)")
+    return _png(fig, dpi)
+
+
+def occupancy_slices(slices: list[tuple[float, np.ndarray, tuple[float, float, float, float]]], dpi: int) -> bytes:
+    """Horizontal slices of the voxel map: occupied, free and unknown voxels at several heights."""
+    fig, axes = plt.subplots(1, len(slices), figsize=(4 * len(slices), 4), squeeze=False)
+    cmap = matplotlib.colors.ListedColormap(["#dddddd", "#6fa8dc", "#cc0000"])
+    for ax, (z, img, extent) in zip(axes[0], slices):
+        ax.imshow(img, origin="lower", extent=extent, cmap=cmap, vmin=0, vmax=2, interpolation="nearest")
+        ax.set_title(f"z = {z:.1f} m (grey unknown, blue free, red occupied)", fontsize=8)
+        ax.set_aspect("equal")
+    return _png(fig, dpi)
+
+
+def timings(steps: dict[str, float], dpi: int) -> bytes:
+    fig, ax = plt.subplots(figsize=(6, 0.5 + 0.4 * len(steps)))
+    ax.barh(list(steps), list(steps.values()))
+    ax.set_xlabel("seconds")
+    return _png(fig, dpi)
