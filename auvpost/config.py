@@ -13,9 +13,7 @@ import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import yaml
-
-from auvpost.errors import ConfigError
+from auvpost.errors import ConfigError, read_yaml
 from auvpost.io.bag import ReadOptions
 from auvpost.mapping.config import MapConfig
 from auvpost.report.config import ReportConfig
@@ -89,10 +87,7 @@ def overlay(obj: object, values: dict, where: str = "config") -> object:
 
 
 def load_yaml(path: Path) -> dict:
-    try:
-        data = yaml.safe_load(Path(path).read_text()) or {}
-    except (OSError, yaml.YAMLError) as err:
-        raise ConfigError(f"cannot read config {path}: {err}".splitlines()[0], hint="fix the YAML syntax") from None
+    data = read_yaml(Path(path), what="config", error=ConfigError) or {}
     if not isinstance(data, dict):
         raise ConfigError(f"config {path} must be a mapping of sections")
     return data

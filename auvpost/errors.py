@@ -15,3 +15,15 @@ class AuvpostError(Exception):
 
 class ConfigError(AuvpostError):
     """An invalid configuration file or option."""
+
+
+def read_yaml(path, *, what: str, error: type[AuvpostError], hint: str = "") -> object:
+    """The YAML document of a user's file, or `error` naming the file as `what` (unreadable, or invalid YAML)."""
+    import yaml
+
+    try:
+        return yaml.safe_load(path.read_text())
+    except OSError as err:
+        raise error(f"cannot read {what} {path}: {err.strerror}", hint=hint) from None
+    except yaml.YAMLError as err:
+        raise error(f"{what} {path} is not valid YAML: {str(err).splitlines()[0]}", hint=hint) from None

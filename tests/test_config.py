@@ -33,5 +33,5 @@ def test_bad_config_is_rejected(values, message):
 def test_invalid_yaml(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("map: [unclosed\n")
-    with pytest.raises(ConfigError, match="cannot read config"):
+    with pytest.raises(ConfigError, match="not valid YAML"):
         load_config(config_file=bad)

@@ -10,8 +10,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
-
+from auvpost.errors import read_yaml
 from auvpost.geometry import quat_to_matrix
 from auvpost.io.errors import IngestError
 
@@ -49,13 +48,7 @@ def _vector(value: object, n: int, where: str) -> np.ndarray:
 def load_objects(path: Path) -> list[ObjectModel]:
     """Read and validate an object database; any problem is one IngestError naming the field."""
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as err:
-        raise IngestError(f"cannot read object file {path}: {err.strerror}") from None
-    except yaml.YAMLError as err:
-        raise IngestError(f"object file {path} is not valid YAML: {str(err).splitlines()[0]}",
-                          hint="see docs/objects.md for the format") from None
+    data = read_yaml(path, what="object file", error=IngestError, hint="see docs/objects.md for the format")
     if not isinstance(data, dict) or not isinstance(data.get("objects"), list):
         raise IngestError(f"object file {path} has no 'objects' list", hint="see docs/objects.md for the format")
     models, seen = [], set()

@@ -18,7 +18,7 @@ from pathlib import Path
 import yaml
 
 from auvpost.config import Config, overlay
-from auvpost.errors import ConfigError
+from auvpost.errors import ConfigError, read_yaml
 from auvpost.pipeline.errors import PipelineError
 from auvpost.pipeline.stages import STAGES
 
@@ -69,12 +69,7 @@ def _parse_value(text: str) -> object:
 def load_pipeline(path: Path, *, sets: list[str] = ()) -> Pipeline:
     """Read and validate a pipeline, apply `tag.option=value` overrides; every problem found is reported."""
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as err:
-        raise PipelineError(f"cannot read pipeline {path}: {err.strerror}") from None
-    except yaml.YAMLError as err:
-        raise PipelineError(f"pipeline {path} is not valid YAML: {str(err).splitlines()[0]}") from None
+    data = read_yaml(path, what="pipeline", error=PipelineError)
     if not isinstance(data, dict) or not isinstance(data.get("stages"), list) or not data["stages"]:
         raise PipelineError(f"pipeline {path} needs a non-empty 'stages' list", hint="see pipelines/survey.yaml")
     problems, stages = [], []
