@@ -4,7 +4,6 @@ never stopping the others; engines: serial, a local process pool, or Dask distri
 from __future__ import annotations
 
 import os
-import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
@@ -20,6 +19,7 @@ from auvpost.io.workspace import Workspace, write_json, write_text
 from auvpost.pipeline.errors import PipelineError
 from auvpost.pipeline.spec import Pipeline
 from auvpost.pipeline.stages import STAGES
+from auvpost.progress import progress, set_quiet
 
 
 class Engine(StrEnum):
@@ -54,9 +54,9 @@ def dive_name(path: Path) -> str:
 
 def run_dive(pipeline: Pipeline, dive_path: str, out_dir: str, force: bool = False, from_stage: str | None = None,
              quiet: bool = True) -> DiveOutcome:
-    """Run one dive through the pipeline (a module-level function, so that process and Dask workers can run it)."""
-    from auvpost import progress
-    progress.set_quiet(quiet)
+    """Run one dive through the pipeline (a module-level function, so that process and Dask workers can run it;
+    workers stay quiet, as they have no terminal)."""
+    set_quiet(quiet)
     name = dive_name(Path(dive_path))
     ws = Workspace(Path(out_dir) / name)
     outcome = DiveOutcome(name, str(ws.root))
@@ -67,19 +67,19 @@ def run_dive(pipeline: Pipeline, dive_path: str, out_dir: str, force: bool = Fal
     except AuvpostError as err:
         outcome.stages = [StageOutcome(s.tag, "failed", 0.0, err.one_line()) for s in pipeline.stages]
         return outcome
-    for k, stage in enumerate(pipeline.stages):
-        t0 = time.perf_counter()
-        try:
-            cfg = pipeline.config_for(base, stage)
-            result = STAGES[stage.type].action(dive, ws, cfg, force=force or k >= start)
-            outcome.stages.append(StageOutcome(stage.tag, "skipped" if result.skipped else "done",
-                                               round(time.perf_counter() - t0, 3)))
-        except AuvpostError as err:
-            outcome.stages.append(StageOutcome(stage.tag, "failed", round(time.perf_counter() - t0, 3), err.one_line()))
-            outcome.stages += [StageOutcome(s.tag, "not run") for s in pipeline.stages[k + 1:]]
-            break
-        if not quiet:
-            print(f"{name}: {stage.tag} {outcome.stages[-1].status} ({outcome.stages[-1].seconds:.1f} s)", file=sys.stderr)
+    with progress(f"{name}: stages", total=len(pipeline.stages)) as advance:
+        for k, stage in enumerate(pipeline.stages):
+            t0 = time.perf_counter()
+            try:
+                cfg = pipeline.config_for(base, stage)
+                result = STAGES[stage.type].action(dive, ws, cfg, force=force or k >= start)
+                outcome.stages.append(StageOutcome(stage.tag, "skipped" if result.skipped else "done",
+                                                   round(time.perf_counter() - t0, 3)))
+            except AuvpostError as err:
+                outcome.stages.append(StageOutcome(stage.tag, "failed", round(time.perf_counter() - t0, 3), err.one_line()))
+                outcome.stages += [StageOutcome(s.tag, "not run") for s in pipeline.stages[k + 1:]]
+                break
+            advance(1)
     return outcome
 
 
@@ -114,7 +114,11 @@ def run_pipeline(pipeline: Pipeline, dives: list[Path], out: Path, *, engine: En
     write_text(out / "pipeline.resolved.yaml", yaml.safe_dump(pipeline.resolved(), sort_keys=False))
     args = [(pipeline, str(d), str(out), force, from_stage) for d in dives]
     if engine is Engine.SERIAL:
-        outcomes = [run_dive(*a, quiet=quiet) for a in args]
+        outcomes = []
+        with progress("dives", total=len(args)) as advance:  # stage and step bars nest below it
+            for a in args:
+                outcomes.append(run_dive(*a, quiet=quiet))
+                advance(1)
     elif engine is Engine.PROCESS:
         with ProcessPoolExecutor(max_workers=workers or os.cpu_count()) as pool:
             outcomes = list(pool.map(run_dive, *zip(*args)))
