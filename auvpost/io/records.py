@@ -6,7 +6,7 @@ rotates body vectors into the world frame. Worlds are ENU (REP-103) after ingest
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import StrEnum
 
 import numpy as np
@@ -110,4 +110,3 @@ class TopicInfo:
     count: int
     role: Role
     rate_hz: float = 0.0
-    extra: dict = field(default_factory=dict)

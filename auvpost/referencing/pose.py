@@ -20,10 +20,6 @@ class Pose:
     cov: np.ndarray  # (6, 6) of (rotation vector δ of R ← exp([δ]×) R, t), in the object frame
     rms: float  # m, RMS of the residuals
 
-    def inverse_translation_cov(self) -> np.ndarray:
-        """Covariance (3, 3) of the camera origin in the object frame, which is t itself."""
-        return self.cov[3:, 3:]
-
 
 def _skew(v: np.ndarray) -> np.ndarray:
     x, y, z = np.moveaxis(v, -1, 0)

@@ -23,10 +23,6 @@ class Trajectory:
     orientations: np.ndarray
     phase: np.ndarray
 
-    @property
-    def duration(self) -> float:
-        return float(self.times[-1] - self.times[0])
-
 
 def survey_altitude(config: SimConfig) -> float:
     if config.survey_altitude is not None:
