@@ -29,17 +29,12 @@ def survey_rays(dive: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(per-ping origins (P, 3), ends (R, 3), ping offsets (P + 1,)) of every valid return of the dive."""
     from auvpost.config import Config
     from auvpost.io.bag import DiveLog
-    from auvpost.mapping.rays import PoseSource, RayStats, batched, ping_rays
+    from auvpost.mapping.rays import RayStats, dive_rays
 
     cfg = Config()
     origins, ends, starts = [], [], [0]
     with DiveLog(dive, options=cfg.ingest) as log:
-        track, tf = log.nav_track(), log.tf_tree()
-        poses = None
-        for batch in batched(log.sonar(), 64):
-            if poses is None:
-                poses = PoseSource(track=track, body_from_sensor=tf.lookup("base_link", batch[0].frame_id))
-            rays = ping_rays(batch, poses, cfg.map, RayStats())
+        for _, rays in dive_rays(log, cfg.map, RayStats(), track=log.nav_track(), body_frame=cfg.ingest.body_frame):
             for a, b in zip(rays.scan_starts[:-1], rays.scan_starts[1:]):
                 if b > a:
                     origins.append(rays.origins[a:b].mean(axis=0))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +15,7 @@ from auvpost.io.nav import GapPolicy, NavTrack
 from auvpost.io import encode
 from auvpost.io.records import NavSample, SonarPing, Transform
 from auvpost.io.writer import LogFormat, LogWriter
+from auvpost.sim.navigation import load_trajectory
 
 
 def run_cli(*args: str):
@@ -62,9 +62,7 @@ def write_survey_log(path: Path, *, fmt: LogFormat = LogFormat.MCAP, pings: int 
 
 def truth_track(dive: Path) -> NavTrack:
     """The simulator's true trajectory (truth/trajectory.csv) as an interpolable track."""
-    with open(dive / "truth" / "trajectory.csv") as fh:
-        rows = np.array([[float(v) for v in r] for r in list(csv.reader(fh))[1:]])
-    return NavTrack(rows[:, 0], rows[:, 1:4], rows[:, 4:8], np.full((len(rows), 6, 6), np.nan), max_gap=0.2)
+    return load_trajectory(dive / "truth" / "trajectory.csv")
 
 
 def scene_distance(dive: Path):

@@ -29,6 +29,7 @@ class NavTrack:
     orientations: np.ndarray  # (K, 4) x, y, z, w
     covariances: np.ndarray  # (K, 6, 6), NaN where the log carried none
     max_gap: float  # s: two samples further apart than this do not bracket an interpolation
+    frame: str = ""  # the world frame of the positions (the log's header frame_id)
 
     @classmethod
     def from_samples(cls, samples: Iterable[NavSample], *, max_gap: float) -> NavTrack:
@@ -52,6 +53,7 @@ class NavTrack:
             orientations=np.stack([s.orientation for s in rows]),
             covariances=cov,
             max_gap=float(max_gap),
+            frame=rows[0].frame_id,
         )
 
     @property

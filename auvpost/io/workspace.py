@@ -119,18 +119,20 @@ class Workspace:
     def config_hash(config: Mapping) -> str:
         return hashlib.sha256(dumps(config).encode()).hexdigest()
 
-    def is_current(self, step: str, inputs: Mapping[str, Path], config: Mapping) -> bool:
+    @staticmethod
+    def fingerprints(inputs: Mapping[str, Path]) -> dict[str, str]:
+        return {k: fingerprint(v) for k, v in sorted(inputs.items())}
+
+    def is_current(self, step: str, prints: Mapping[str, str], config: Mapping) -> bool:
         marker = self.marker(step)
-        if marker is None:
-            return False
-        return (marker.get("config_hash") == self.config_hash(config)
-                and marker.get("inputs") == {k: fingerprint(v) for k, v in sorted(inputs.items())})
+        return marker is not None and marker.get("config_hash") == self.config_hash(config) and marker.get("inputs") == prints
 
     def run_step(self, step: str, *, inputs: Mapping[str, Path], config: Mapping, build: Callable[[Path], None],
                  force: bool = False) -> StepResult:
         """Run ``build(staging_dir)`` unless the step is current; then publish the staging dir as the step."""
         final = self.step_dir(step)
-        if not force and self.is_current(step, inputs, config):
+        prints = self.fingerprints(inputs)
+        if not force and self.is_current(step, prints, config):
             return StepResult(step, final, skipped=True, seconds=0.0)
         self.root.mkdir(parents=True, exist_ok=True)
         stage = self.root / f".{step}.partial"
@@ -144,7 +146,7 @@ class Workspace:
             (stage / "config.yaml").write_text(yaml.safe_dump(json.loads(dumps(config)), sort_keys=True))
             (stage / MARKER).write_text(dumps({
                 "step": step, "auvpost_version": __version__, "config_hash": self.config_hash(config),
-                "inputs": {k: fingerprint(v) for k, v in sorted(inputs.items())},
+                "inputs": prints,
                 "finished_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "seconds": seconds,
             }))
             old = self.root / f".{step}.old"

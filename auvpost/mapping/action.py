@@ -16,7 +16,7 @@ from auvpost.io.objects import load_objects
 from auvpost.io.records import Role
 from auvpost.io.workspace import StepResult, Workspace, write_json
 from auvpost.mapping.errors import MappingError
-from auvpost.mapping.rays import PoseSource, RayStats, batched, ping_rays
+from auvpost.mapping.rays import RayStats, dive_rays
 from auvpost.mapping.store import save_map
 from auvpost.mapping.terrain import detect_objects, elevation_map, information_map, match_detections
 from auvpost.mapping.voxels import SensorModel, VoxelMap, logodds
@@ -32,24 +32,17 @@ def build_voxel_map(log: DiveLog, config: Config) -> tuple[VoxelMap, RayStats, f
     vm = VoxelMap(mc.resolution, SensorModel.from_probabilities(mc.p_hit, mc.p_miss, mc.clamp_min, mc.clamp_max))
     stats = RayStats()
     track = None if mc.static_pose is not None else log.nav_track()
-    frame = "static" if track is None else (next(log.navigation(stop=None)).frame_id or "map")
+    frame = "static" if track is None else (track.frame or "map")
     if frame.endswith("_ned"):
         frame = frame[:-4] + "_enu"
     sonar_topic = log.options.topics.sonar or log.topic_for(Role.SONAR)
     total = sum(t.count for t in log.topics() if t.name == sonar_topic)
-    tf = None if track is None else log.tf_tree()
-    poses: PoseSource | None = None
     with progress("mapping pings", total=total) as advance:
-        for batch in batched(log.sonar(), PINGS_PER_BATCH):
-            if poses is None:
-                if mc.static_pose is not None:
-                    poses = PoseSource(track=None, static_pose=mc.static_pose)
-                else:
-                    poses = PoseSource(track=track, body_from_sensor=tf.lookup(log.options.body_frame, batch[0].frame_id))
-            rays = ping_rays(batch, poses, mc, stats)
+        for pings, rays in dive_rays(log, mc, stats, track=track, body_frame=log.options.body_frame,
+                                     batch_size=PINGS_PER_BATCH):
             if len(rays.hits):
                 vm.integrate(rays.origins, rays.ends, rays.hits, rays.scan_starts)
-            advance(len(batch))
+            advance(pings)
     if stats.hits == 0:
         raise MappingError(f"no usable sonar returns in {log.path} ({stats.beams} beams, {stats.invalid} invalid, "
                            f"{stats.no_navigation} without navigation)", hint="check the sonar topic, max_range and navigation")

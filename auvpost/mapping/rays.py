@@ -92,6 +92,20 @@ def ping_rays(pings: list[SonarPing], poses: PoseSource, config: MapConfig, stat
     return RayBatch(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, bool), np.array(starts))
 
 
+def dive_rays(log, config: MapConfig, stats: RayStats, *, track: NavTrack | None, body_frame: str,
+              batch_size: int = 32) -> Iterator[tuple[int, RayBatch]]:
+    """(pings in the batch, their rays) for every sonar ping of an open DiveLog: poses from the navigation track
+    and the sonar's mount in the TF tree, or from config.static_pose when track is None."""
+    poses: PoseSource | None = None
+    for batch in batched(log.sonar(), batch_size):
+        if poses is None:
+            if track is None:
+                poses = PoseSource(track=None, static_pose=config.static_pose)
+            else:
+                poses = PoseSource(track=track, body_from_sensor=log.tf_tree().lookup(body_frame, batch[0].frame_id))
+        yield len(batch), ping_rays(batch, poses, config, stats)
+
+
 def batched(pings: Iterator[SonarPing], size: int) -> Iterator[list[SonarPing]]:
     batch: list[SonarPing] = []
     for p in pings:

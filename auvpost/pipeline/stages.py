@@ -13,8 +13,9 @@ from auvpost.geometry import yaw_of
 from auvpost.io.bag import DiveLog
 from auvpost.io.dive import DiveInput
 from auvpost.io.info import log_info
-from auvpost.io.nav import GapPolicy, NavTrack
+from auvpost.io.nav import GapPolicy
 from auvpost.io.workspace import StepResult, Workspace, write_json, write_text
+from auvpost.sim.navigation import load_trajectory
 
 
 def _write_track(path: Path, times: np.ndarray, positions: np.ndarray, quats: np.ndarray) -> None:
@@ -36,8 +37,7 @@ def run_ingest(dive: DiveInput, workspace: Workspace, config: Config, *, force: 
             track = log.nav_track()
         _write_track(out / "navigation.csv", track.times, track.positions, track.orientations)
         if dive.truth is not None:
-            rows = np.loadtxt(dive.truth / "trajectory.csv", delimiter=",", skiprows=1)
-            truth = NavTrack(rows[:, 0], rows[:, 1:4], rows[:, 4:8], np.full((len(rows), 6, 6), np.nan), max_gap=1.0)
+            truth = load_trajectory(dive.truth / "trajectory.csv")
             pos, quat, ok = truth.interpolate(track.times, policy=GapPolicy.SKIP)
             _write_track(out / "truth.csv", track.times[ok], pos[ok], quat[ok])
 

@@ -138,7 +138,6 @@ def test_every_message_type_round_trips(tmp_path, fmt):
 
 
 def test_ned_navigation_becomes_enu(tmp_path):
-    rng = np.random.default_rng(2)
     path = tmp_path / "ned.mcap"
     yaw_ned = np.deg2rad(30.0)  # heading 30° east of north, body FRD
     q_ned = np.array([0, 0, np.sin(yaw_ned / 2), np.cos(yaw_ned / 2)])

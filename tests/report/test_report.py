@@ -9,7 +9,6 @@ import shutil
 import subprocess
 
 import cv2
-import numpy as np
 
 from tests.conftest import REPO, SAMPLE
 from tests.helpers import assert_clean_error, run_cli

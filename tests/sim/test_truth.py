@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import json
 
 import cv2
@@ -13,7 +12,6 @@ import pytest
 from auvpost.geometry import quat_to_matrix
 from auvpost.io.bag import DiveLog
 from auvpost.io.decode import stamp
-from auvpost.io.nav import NavTrack
 from auvpost.io.records import Role
 from auvpost.sim.config import SimConfig
 from auvpost.sim.navigation import ATMOSPHERE, GRAVITY, WATER_DENSITY
