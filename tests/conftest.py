@@ -30,6 +30,20 @@ def survey_dives(tmp_path_factory) -> dict[str, Path]:
 
 
 @pytest.fixture(scope="session")
+def mapped(survey_dives, tmp_path_factory) -> dict[str, tuple[Path, Path]]:
+    """(dive, its map folder WS/map) per scene, mapped once by `auvpost map`."""
+    from tests.helpers import run_cli
+
+    out = {}
+    for scene, dive in survey_dives.items():
+        ws = tmp_path_factory.mktemp(f"ws_{scene}")
+        result = run_cli("map", dive, "--out", ws)
+        assert result.exit_code == 0, result.stderr
+        out[scene] = (dive, ws / "map")
+    return out
+
+
+@pytest.fixture(scope="session")
 def photo_dive(tmp_path_factory) -> Path:
     """A short dive with stereo photo passes and a small camera, for sensor checks."""
     cfg = sim_config(scene="manifold", seed=5, mbes={"rate": 2.0}, camera={"rate": 1.0})

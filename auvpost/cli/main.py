@@ -242,6 +242,161 @@ def report(
     typer.echo(str(result.directory / "report.html"))
 
 
+plan_app = typer.Typer(no_args_is_help=True, help="Plan the follow-up dive, and audit the coverage of this one.")
+app.add_typer(plan_app, name="plan")
+PointOpt = Annotated[Optional[str], typer.Option(help="'x,y' or 'x,y,z' in the map frame, m.")]
+ForbiddenOpt = Annotated[Optional[list[str]], typer.Option("--forbidden", help="A forbidden zone polygon (repeatable).")]
+
+
+def _point(text: str | None, what: str, default: list[float] | None = None):
+    import numpy as np
+
+    if text is None:
+        if default is None:
+            raise typer.BadParameter("required", param_hint=what)
+        return np.asarray(default, float)
+    try:
+        values = [float(v) for v in text.replace(",", " ").split()]
+    except ValueError:
+        raise typer.BadParameter("expected 'x,y' or 'x,y,z'", param_hint=what) from None
+    if len(values) not in (2, 3):
+        raise typer.BadParameter("expected 'x,y' or 'x,y,z'", param_hint=what)
+    return np.asarray(values, float)
+
+
+def _plan_config(config: Path | None, overrides: dict | None = None):
+    from auvpost.config import load_config
+
+    return load_config(config_file=config, overrides=overrides)
+
+
+def _print_plan(result, summary_name: str = "summary.json") -> None:
+    summary = json.loads((result.directory / summary_name).read_text())
+    check = summary.get("check", {})
+    state = "up to date, skipped" if result.skipped else f"{result.seconds:.1f} s"
+    typer.echo(f"{result.directory} ({state}): {summary.get('length_m', 0):.1f} m, "
+               f"check {'ok' if check.get('ok') else 'FAILED ' + json.dumps(check.get('violations'))}")
+
+
+@plan_app.command("survey")
+@guarded
+def plan_survey(
+    ws: Annotated[Path, typer.Argument(metavar="WS", help="Workspace (its map, when there is one, gives depth and check).")],
+    polygon: Annotated[str, typer.Option(help="Survey polygon 'x1,y1 x2,y2 …' (map frame, m) or a file with the list.")],
+    start: PointOpt = None, finish: PointOpt = None, forbidden: ForbiddenOpt = None,
+    altitude: Annotated[Optional[float], typer.Option(help="m above the seabed (sets the swath).")] = None,
+    depth: Annotated[Optional[float], typer.Option(help="Constant survey depth, m (default: from the map).")] = None,
+    overlap: Annotated[Optional[float], typer.Option(help="Share of the swath shared by neighbouring tracks.")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Redo the plan even if it is up to date.")] = False,
+    config: ConfigOpt = None,
+) -> None:
+    """Meander survey tracks over a polygon with the fewest turns, around forbidden zones."""
+    from auvpost.io.workspace import Workspace
+    from auvpost.planning.action import run_survey
+    from auvpost.planning.environment import load_polygon
+
+    survey = {k: v for k, v in {"altitude": altitude, "depth": depth, "overlap": overlap}.items() if v is not None}
+    cfg = _plan_config(config, {"plan": {"survey": survey}} if survey else None)
+    area = load_polygon(polygon, "--polygon")
+    zones = [load_polygon(z, "--forbidden") for z in forbidden or []]
+    corner = list(area.exterior.coords)[0]
+    result = run_survey(Workspace(ws), cfg, polygon=area, forbidden=zones, start=_point(start, "--start", list(corner))[:2],
+                        finish=_point(finish, "--finish", list(corner))[:2], force=force)
+    _print_plan(result)
+
+
+@plan_app.command("photo")
+@guarded
+def plan_photo(
+    ws: Annotated[Path, typer.Argument(metavar="WS", help="Workspace with a map.")],
+    object_id: Annotated[str, typer.Option("--object", help="The object (objects.yaml id or detection id).")],
+    gap: Annotated[Optional[str], typer.Option(help="Photograph only this gap of `plan coverage` (e.g. gap_1).")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Redo the plan even if it is up to date.")] = False,
+    config: ConfigOpt = None,
+) -> None:
+    """Information-biased RRT photo passes over an object, compared with a lawnmower."""
+    from auvpost.io.workspace import Workspace
+    from auvpost.planning.action import run_photo
+
+    _print_plan(run_photo(Workspace(ws), _plan_config(config), object_id=object_id, gap=gap, force=force))
+
+
+@plan_app.command("scan")
+@guarded
+def plan_scan(
+    ws: Annotated[Path, typer.Argument(metavar="WS", help="Workspace with a map.")],
+    object_id: Annotated[str, typer.Option("--object", help="The object (objects.yaml id or detection id).")],
+    force: Annotated[bool, typer.Option("--force", help="Redo the plan even if it is up to date.")] = False,
+    config: ConfigOpt = None,
+) -> None:
+    """Next-best-view scanning of a tall object on the voxel map."""
+    from auvpost.io.workspace import Workspace
+    from auvpost.planning.action import run_scan
+
+    _print_plan(run_scan(Workspace(ws), _plan_config(config), object_id=object_id, force=force))
+
+
+@plan_app.command("tour")
+@guarded
+def plan_tour(
+    ws: Annotated[Path, typer.Argument(metavar="WS", help="Workspace (its map, when there is one, checks the tour).")],
+    objects: Annotated[Path, typer.Option(help="objects.yaml with the CP sets and targets.")],
+    start: PointOpt = None, finish: PointOpt = None,
+    force: Annotated[bool, typer.Option("--force", help="Redo the plan even if it is up to date.")] = False,
+    config: ConfigOpt = None,
+) -> None:
+    """The order of CP sets and targets over several objects: fewest transitions, then shortest."""
+    from auvpost.io.workspace import Workspace
+    from auvpost.planning.action import run_tour
+
+    result = run_tour(Workspace(ws), _plan_config(config), objects=objects, start=_point(start, "--start", [0.0, 0.0]),
+                      finish=None if finish is None else _point(finish, "--finish"), force=force)
+    _print_plan(result)
+
+
+@plan_app.command("coverage")
+@guarded
+def plan_coverage(
+    dive: Annotated[Path, typer.Argument(metavar="INPUT", help="The dive folder or log.")],
+    ws: Annotated[Path, typer.Argument(metavar="WS", help="Its workspace, with the map.")],
+    force: Annotated[bool, typer.Option("--force", help="Redo the audit even if it is up to date.")] = False,
+    config: ConfigOpt = None,
+) -> None:
+    """Coverage audit of the logged dive: camera and sonar coverage of each object, and the gaps."""
+    from auvpost.config import load_config
+    from auvpost.io.dive import DiveInput
+    from auvpost.io.workspace import Workspace
+    from auvpost.planning.action import run_coverage
+
+    source = DiveInput.resolve(dive)
+    result = run_coverage(source, Workspace(ws), load_config(dive_dir=source.folder, config_file=config), force=force)
+    data = json.loads((result.directory / "coverage.json").read_text())
+    for oid, s in data["objects"].items():
+        typer.echo(f"{oid}: camera {s['camera_seen']:.1%} (≥{s['min_views']} views {s['camera_seen_min_views']:.1%}), "
+                   f"sonar confirmed {s['sonar_confirmed']:.1%}, {len(s['gaps'])} gaps")
+    typer.echo(str(result.directory / "coverage.json"))
+
+
+@plan_app.command("check")
+@guarded
+def plan_check(
+    mission: Annotated[Path, typer.Argument(metavar="MISSION", help="A mission.yaml.")],
+    ws: Annotated[Path, typer.Argument(metavar="WS", help="Workspace with the map to check against.")],
+    forbidden: ForbiddenOpt = None,
+    config: ConfigOpt = None,
+) -> None:
+    """Check a mission against the map and the vehicle limits; exit code 1 when it breaks one."""
+    from auvpost.io.workspace import Workspace
+    from auvpost.planning.action import check
+    from auvpost.planning.environment import load_polygon
+
+    zones = [load_polygon(z, "--forbidden") for z in forbidden or []]
+    report = check(mission, Workspace(ws), _plan_config(config), forbidden=zones)
+    typer.echo(json.dumps(report.as_dict(), indent=2))
+    if not report.ok:
+        raise typer.Exit(1)
+
+
 def main() -> None:
     app()
 

@@ -134,8 +134,8 @@ class Workspace:
         prints = self.fingerprints(inputs)
         if not force and self.is_current(step, prints, config):
             return StepResult(step, final, skipped=True, seconds=0.0)
-        self.root.mkdir(parents=True, exist_ok=True)
-        stage = self.root / f".{step}.partial"
+        final.parent.mkdir(parents=True, exist_ok=True)  # a nested step (plan/survey) lives under its group
+        stage = final.parent / f".{final.name}.partial"
         if stage.exists():
             shutil.rmtree(stage)
         stage.mkdir()
@@ -149,7 +149,7 @@ class Workspace:
                 "inputs": prints,
                 "finished_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "seconds": seconds,
             }))
-            old = self.root / f".{step}.old"
+            old = final.parent / f".{final.name}.old"
             if old.exists():
                 shutil.rmtree(old)
             if final.exists():

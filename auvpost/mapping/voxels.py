@@ -346,6 +346,35 @@ class VoxelMap:
         vm._scan_id = 1
         return vm
 
+    @classmethod
+    def from_voxels(cls, resolution: float, model: SensorModel, ijk: np.ndarray, lo: np.ndarray) -> VoxelMap:
+        """A map holding exactly the given voxels (indices at `resolution`) with their log-odds."""
+        ijk = np.asarray(ijk, np.int64).reshape(-1, 3)
+        keys, inv = np.unique(ijk >> BLOCK_BITS, axis=0, return_inverse=True)
+        inv = inv.ravel()
+        local = ijk - keys[inv] * BLOCK
+        blocks = np.zeros((len(keys), BLOCK, BLOCK, BLOCK), np.float32)
+        known = np.zeros(blocks.shape, bool)
+        blocks[inv, local[:, 0], local[:, 1], local[:, 2]] = lo
+        known[inv, local[:, 0], local[:, 1], local[:, 2]] = True
+        return cls.from_blocks(resolution, model, keys, blocks, known)
+
+    def coarsened(self, resolution: float) -> VoxelMap:
+        """The map at a coarser resolution: a coarse voxel takes the highest log-odds of the fine voxels in it (one
+        occupied fine voxel makes it occupied, as an obstacle map must)."""
+        ijk, lo = self.known_voxels()
+        coarse = np.floor(self.centers(ijk) / resolution).astype(np.int64)
+        lo_idx = coarse.min(axis=0)
+        span = coarse.max(axis=0) - lo_idx + 1
+        key = ((coarse[:, 0] - lo_idx[0]) * span[1] + coarse[:, 1] - lo_idx[1]) * span[2] + coarse[:, 2] - lo_idx[2]
+        order = np.argsort(key, kind="stable")
+        key, lo = key[order], lo[order]
+        first = np.concatenate([[True], key[1:] != key[:-1]])
+        best = np.maximum.reduceat(lo, np.flatnonzero(first))
+        k = key[first]
+        ijk_c = np.stack([k // (span[1] * span[2]), (k // span[2]) % span[1], k % span[2]], axis=1) + lo_idx
+        return VoxelMap.from_voxels(resolution, self.model, ijk_c, best)
+
 
 @numba.njit(cache=True)
 def _lookup(ijk, keys, vals, cells):

@@ -12,16 +12,6 @@ import tifffile
 from tests.helpers import run_cli
 
 
-@pytest.fixture(scope="module")
-def mapped(survey_dives, tmp_path_factory):
-    out = {}
-    for scene, dive in survey_dives.items():
-        ws = tmp_path_factory.mktemp(f"ws_{scene}")
-        result = run_cli("map", dive, "--out", ws)
-        assert result.exit_code == 0, result.stderr
-        out[scene] = (dive, ws / "map")
-    return out
-
 
 @pytest.mark.parametrize("scene", ["manifold", "flat", "breakwater"])
 def test_every_object_detected_and_nothing_else(mapped, scene):

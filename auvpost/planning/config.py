@@ -1,0 +1,83 @@
+"""Configuration of the planners (section `plan` of auvpost.yaml): the vehicle's and the sensors' limits, and each
+planner's options. Lengths m, angles deg, speeds m/s. Depth is −z of the world frame (ENU, z = 0 at the surface)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass
+class VehicleLimits:
+    speed: float = 1.2  # m/s, cruise speed (mission durations)
+    turn_radius: float = 4.0  # m, minimum horizontal turn radius; 0 for a hovering vehicle
+    min_altitude: float = 2.0  # m above the seabed / the structures (from the elevation map)
+    max_depth: float = 300.0  # m
+    min_depth: float = 1.0  # m, stays submerged
+    safety_distance: float = 2.0  # m, least clearance to any occupied voxel
+
+
+@dataclass
+class SensorLimits:
+    mbes_swath_deg: float = 120.0  # full fan of the multibeam
+    camera_hfov_deg: float = 70.0
+    camera_vfov_deg: float = 55.0
+    camera_min_range: float = 1.0  # m, closer images are out of focus / overexposed
+    camera_max_range: float = 6.0  # m, farther images are lost in the attenuation
+    camera_max_incidence_deg: float = 60.0  # between the viewing ray and the surface normal
+    scanner_range: float = 20.0  # m, the 3D scanner of `plan scan` (a profiling sonar or laser)
+    scanner_hfov_deg: float = 90.0
+    scanner_vfov_deg: float = 60.0
+
+
+@dataclass
+class SurveyConfig:
+    altitude: float = 8.0  # m above the seabed (sets the swath width)
+    overlap: float = 0.2  # share of the swath shared by neighbouring tracks
+    depth: float | None = None  # m, constant survey depth; None = seabed depth − altitude, from the map or the polygon's z
+
+
+@dataclass
+class PhotoConfig:
+    altitude: float = 3.0  # m above the object's top
+    margin: float = 3.0  # m around the object's footprint
+    length_budget: float = 120.0  # m of photo track
+    iterations: int = 1500  # RRT expansions
+    step: float = 3.0  # m, length of an RRT edge
+    goal_bias: float = 0.3  # share of samples drawn from the high-information cells
+    yaw_bins: int = 4  # heading discretisation of the visited states (90°, Viswanathan 2017)
+    seed: int = 0
+
+
+@dataclass
+class ScanConfig:
+    resolution: float = 0.5  # m, voxels of the NBV map
+    safety_distance: float = 6.0  # m, as in the paper's breakwater simulation
+    turn_radius: float = 0.0  # m; 0: the scanning vehicle hovers (Girona 500 in Palomeras 2019)
+    candidates: int = 120  # viewpoints sampled per iteration
+    max_views: int = 40
+    target_coverage: float = 0.9  # stop when this share of the surface is seen
+    w_d: float = 0.1  # distance term weight (near is better)
+    w_f: float = 0.8  # frontier: unknown voxels revealed
+    w_ct: float = 0.1  # contour following: occupied surface seen
+    rays_h: int = 48  # scanner rays per view, horizontal × vertical
+    rays_v: int = 32
+    seed: int = 0
+
+
+@dataclass
+class AuditConfig:
+    surface_spacing: float = 0.1  # m between the surface samples of an object
+    min_views: int = 3  # views photogrammetry needs per surface point
+    zbuffer_scale: float = 0.25  # depth buffer resolution relative to the image
+    margin: float = 1.0  # m around the object when its surface comes from the map
+
+
+@dataclass
+class PlanConfig:
+    vehicle: VehicleLimits = field(default_factory=VehicleLimits)
+    sensors: SensorLimits = field(default_factory=SensorLimits)
+    survey: SurveyConfig = field(default_factory=SurveyConfig)
+    photo: PhotoConfig = field(default_factory=PhotoConfig)
+    scan: ScanConfig = field(default_factory=ScanConfig)
+    audit: AuditConfig = field(default_factory=AuditConfig)
+    sample_spacing: float = 0.25  # m between the points of a planned path (and of the validator's checks)

@@ -1,0 +1,129 @@
+"""What the planners and the validator know of the world: the occupied voxels of the dive's map (clearance), the
+elevation map (altitude) and the forbidden zones."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import cKDTree
+from shapely import contains_xy
+from shapely.geometry import Polygon
+
+from auvpost.io.workspace import Workspace
+from auvpost.mapping.errors import MappingError
+from auvpost.mapping.store import load_map
+from auvpost.mapping.terrain import Grid, elevation_map
+from auvpost.mapping.voxels import VoxelMap, logodds
+from auvpost.planning.errors import PlanningError
+
+OCCUPIED_P = 0.5  # P above which a voxel is an obstacle
+GROUND_P = 0.4  # τ of the elevation map (ALGORITHMS.md §2)
+
+
+@dataclass
+class Environment:
+    frame: str
+    resolution: float
+    occupied: np.ndarray  # (N, 3) centres of the occupied voxels, world m
+    ground: Grid | None  # elevation map: the top of the seabed and structures per column
+    forbidden: list[Polygon] = field(default_factory=list)
+    voxels: VoxelMap | None = None
+    _tree: cKDTree | None = None
+
+    @classmethod
+    def from_map(cls, vm: VoxelMap, frame: str, forbidden: list[Polygon] | None = None) -> Environment:
+        ijk, lo = vm.known_voxels()
+        occ = vm.centers(ijk[lo > logodds(OCCUPIED_P)])
+        ground = elevation_map(ijk, lo, vm.resolution, GROUND_P) if len(ijk) else None
+        return cls(frame, vm.resolution, occ, ground, list(forbidden or []), vm)
+
+    @classmethod
+    def from_workspace(cls, workspace: Workspace, forbidden: list[Polygon] | None = None) -> Environment:
+        path = workspace.step_dir("map") / "voxels.npz"
+        if not path.exists():
+            raise PlanningError(f"{workspace.root} has no map ({path} is missing)",
+                                hint="run `auvpost map DIVE --out WS` first")
+        try:
+            vm, frame = load_map(path)
+        except MappingError as err:
+            raise PlanningError(str(err), hint=err.hint) from None
+        return cls.from_map(vm, frame, forbidden)
+
+    @property
+    def tree(self) -> cKDTree | None:
+        if self._tree is None and len(self.occupied):
+            self._tree = cKDTree(self.occupied)
+        return self._tree
+
+    def clearance(self, pts: np.ndarray) -> np.ndarray:
+        """Distance (m) from each point to the nearest occupied voxel's surface (conservative: to its centre less
+        half its diagonal); +inf where the map has no occupied voxel."""
+        pts = np.asarray(pts, float).reshape(-1, 3)
+        if self.tree is None:
+            return np.full(len(pts), np.inf)
+        d, _ = self.tree.query(pts, k=1)
+        return np.maximum(d - self.resolution * np.sqrt(3) / 2, 0.0)
+
+    def ground_height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Top of the seabed / structures at (x, y) (max over the 3 × 3 cells around, for safety); NaN where the
+        map has no data."""
+        x, y = np.asarray(x, float), np.asarray(y, float)
+        g = self.ground
+        if g is None:
+            return np.full(x.shape, np.nan)
+        col = np.floor((x - g.x0) / g.resolution).astype(np.int64)
+        row = np.floor((y - g.y0) / g.resolution).astype(np.int64)
+        h, w = g.values.shape
+        best = np.full(x.shape, np.nan)
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                r, c = row + dr, col + dc
+                inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
+                v = np.full(x.shape, np.nan)
+                v[inside] = g.values[r[inside], c[inside]]
+                best = np.fmax(best, v)
+        return best
+
+    def _ground_in(self, polygon: Polygon) -> np.ndarray:
+        g = self.ground
+        if g is None:
+            return np.zeros(0)
+        rows, cols = np.nonzero(np.isfinite(g.values))
+        x, y = g.cell_centers(rows, cols)
+        inside = contains_xy(polygon, x, y)
+        return g.values[rows[inside], cols[inside]]
+
+    def ground_level(self, polygon: Polygon) -> float:
+        """Median seabed height over a polygon (for a survey depth); NaN without map data there."""
+        v = self._ground_in(polygon)
+        return float(np.median(v)) if len(v) else float("nan")
+
+    def ground_top(self, polygon: Polygon) -> float:
+        """Highest mapped point (seabed or structure) over a polygon; NaN without map data there."""
+        v = self._ground_in(polygon)
+        return float(v.max()) if len(v) else float("nan")
+
+
+def load_polygon(text: str, what: str) -> Polygon:
+    """A polygon from 'x1,y1 x2,y2 …' (at least 3 vertices) or a path to a GeoJSON/YAML file with the same list."""
+    path = Path(text)
+    try:
+        if path.exists():
+            import yaml
+
+            data = yaml.safe_load(path.read_text())
+            if isinstance(data, dict) and "coordinates" in data:
+                data = data["coordinates"][0] if data.get("type") == "Polygon" else data["coordinates"]
+            pts = [(float(p[0]), float(p[1])) for p in data]
+        else:
+            pts = [tuple(float(v) for v in pair.split(",")) for pair in text.split()]
+        poly = Polygon(pts)
+    except (ValueError, TypeError, IndexError, OSError) as err:
+        raise PlanningError(f"{what}: cannot read a polygon from {text!r} ({err})",
+                            hint="give 'x1,y1 x2,y2 x3,y3 …' in the map frame (m), or a file with that list") from None
+    if len(pts) < 3 or not poly.is_valid or poly.area <= 0:
+        raise PlanningError(f"{what}: {text!r} is not a valid polygon (3+ vertices, not self-intersecting)",
+                            hint="give 'x1,y1 x2,y2 x3,y3 …' in the map frame (m)")
+    return poly

@@ -1,0 +1,124 @@
+"""The mission file a plan produces (docs/mission.md): a sequence of mission elements as in the paper (fig. 1, 11) —
+planned motion, the object (its id in objects.yaml or its coordinates) and the action — plus GeoJSON of the tracks."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import StrEnum
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from auvpost.errors import read_yaml
+from auvpost.io.workspace import dumps, write_text
+from auvpost.planning.errors import PlanningError
+
+FORMAT = "auvpost-mission-1"
+
+
+class Motion(StrEnum):
+    TRANSIT = "transit"  # getting somewhere: turns, legs between objects
+    TRACK = "track"  # a survey line
+    PHOTO_PASS = "photo_pass"  # a pass over an object with the camera
+    VIEW = "view"  # move to a viewpoint and scan from it
+
+
+class Action(StrEnum):
+    NONE = "none"
+    MBES_SURVEY = "mbes_survey"  # log the multibeam
+    SURVEY_PHOTOGRAPHY = "survey_photography"  # photograph everything along the motion
+    TARGET_PHOTOGRAPHY = "target_photography"  # reference at the CP set, then photograph the given targets
+    SCAN = "scan"  # a 3D scan from the end of the motion
+
+
+@dataclass
+class MissionElement:
+    motion: Motion
+    path: np.ndarray  # (N, 3) world x, y, z (m) of the planned motion, ≤ plan.sample_spacing apart
+    action: Action = Action.NONE
+    object: str | None = None  # id in objects.yaml
+    object_position: list[float] | None = None  # world coordinates when the object has no id
+    cp_set: str | None = None  # the CP set to reference at
+    fallback_cp_sets: list[str] = field(default_factory=list)  # tried in order when cp_set is not recognised
+    targets: list[str] = field(default_factory=list)
+    view_direction: list[float] | None = None  # unit vector the scanner / camera looks along at the end (VIEW)
+
+    @property
+    def length(self) -> float:
+        return float(np.linalg.norm(np.diff(self.path, axis=0), axis=1).sum()) if len(self.path) > 1 else 0.0
+
+    def as_dict(self, index: int) -> dict:
+        out: dict = {"id": f"e{index + 1}", "motion": self.motion.value, "action": self.action.value,
+                     "length_m": round(self.length, 2)}
+        for key in ("object", "object_position", "cp_set", "view_direction"):
+            if getattr(self, key) is not None:
+                out[key] = getattr(self, key)
+        if self.fallback_cp_sets:
+            out["fallback_cp_sets"] = self.fallback_cp_sets
+        if self.targets:
+            out["targets"] = self.targets
+        out["path"] = np.round(self.path, 3).tolist()
+        return out
+
+
+@dataclass
+class Mission:
+    kind: str  # survey, photo, scan, tour
+    frame: str
+    elements: list[MissionElement]
+    speed: float  # m/s, for the duration
+
+    def path(self) -> np.ndarray:
+        """The whole planned motion, elements joined."""
+        parts = [e.path for e in self.elements if len(e.path)]
+        return np.concatenate(parts) if parts else np.zeros((0, 3))
+
+    @property
+    def length(self) -> float:
+        return float(sum(e.length for e in self.elements))
+
+    def as_dict(self) -> dict:
+        return {"format": FORMAT, "kind": self.kind, "frame": self.frame, "speed": self.speed,
+                "length_m": round(self.length, 2), "duration_s": round(self.length / self.speed, 1),
+                "elements": [e.as_dict(i) for i, e in enumerate(self.elements)]}
+
+    def geojson(self) -> dict:
+        """One LineString feature per element, coordinates [x, y, z] in the local frame (named in `crs`)."""
+        feats = []
+        for i, e in enumerate(self.elements):
+            props = {k: v for k, v in e.as_dict(i).items() if k != "path"}
+            feats.append({"type": "Feature", "properties": props,
+                          "geometry": {"type": "LineString", "coordinates": np.round(e.path, 3).tolist()}})
+        return {"type": "FeatureCollection", "crs": {"type": "name", "properties": {"name": f"local ENU frame '{self.frame}'"}},
+                "features": feats}
+
+
+def write_mission(folder: Path, mission: Mission) -> None:
+    """mission.yaml and tracks.geojson in folder (each written atomically)."""
+    write_text(folder / "mission.yaml", yaml.safe_dump(mission.as_dict(), sort_keys=False, default_flow_style=None, width=200))
+    write_text(folder / "tracks.geojson", dumps(mission.geojson()))
+
+
+def load_mission(path: Path) -> Mission:
+    """Read a mission file back (for `plan check`), validating what the validator relies on."""
+    path = Path(path)
+    hint = "see docs/mission.md for the mission format"
+    data = read_yaml(path, what="mission file", error=PlanningError, hint=hint)
+    if not isinstance(data, dict) or data.get("format") != FORMAT or not isinstance(data.get("elements"), list):
+        raise PlanningError(f"{path} is not an auvpost mission ({FORMAT} with an 'elements' list)", hint=hint)
+    elements = []
+    for i, item in enumerate(data["elements"]):
+        try:
+            pts = np.asarray(item["path"], float).reshape(-1, 3)
+            if not np.all(np.isfinite(pts)):
+                raise ValueError("non-finite coordinates")
+            elements.append(MissionElement(
+                motion=Motion(item["motion"]), path=pts, action=Action(item.get("action", "none")),
+                object=item.get("object"), object_position=item.get("object_position"), cp_set=item.get("cp_set"),
+                fallback_cp_sets=list(item.get("fallback_cp_sets", [])), targets=list(item.get("targets", [])),
+                view_direction=item.get("view_direction")))
+        except (KeyError, TypeError, ValueError) as err:
+            raise PlanningError(f"{path}: elements[{i}] is invalid ({err})", hint=hint) from None
+    return Mission(kind=str(data.get("kind", "")), frame=str(data.get("frame", "map")), elements=elements,
+                   speed=float(data.get("speed", 1.0)))
