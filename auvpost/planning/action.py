@@ -13,23 +13,23 @@ from shapely.geometry import Polygon
 from auvpost.config import Config, as_dict
 from auvpost.io.bag import DiveLog
 from auvpost.io.dive import DiveInput
-from auvpost.io import decode
 from auvpost.io.objects import load_objects
-from auvpost.io.records import Role
 from auvpost.io.workspace import StepResult, Workspace, write_json
 from auvpost.mapping.terrain import information_map
 from auvpost.planning.check import CheckReport, check_mission
 from auvpost.planning.config import PlanConfig
-from auvpost.planning.coverage import audit_object, camera_poses
+from auvpost.planning.coverage import audit_object, dive_cameras
 from auvpost.planning.dubins import route
 from auvpost.planning.environment import Environment
 from auvpost.planning.errors import PlanningError
 from auvpost.planning.mission import Action, Mission, MissionElement, Motion, load_mission, write_mission
 from auvpost.planning.photo import plan_photo
-from auvpost.planning.scan import NextBestView, ScanGrid, predicted_observer, scan_mission
+from auvpost.planning.scan import predicted_observer, scan_mission, scan_setup
 from auvpost.planning.survey import plan_survey, survey_coverage, swath_width
 from auvpost.planning.tour import order_visits, tour_stats, visits_of
 from auvpost.progress import progress
+
+SURVEY_MARGIN = 0.5  # m above the safety distance over the highest structure (the validator is conservative by a voxel)
 
 
 def _map_inputs(ws: Workspace) -> dict[str, Path]:
@@ -81,7 +81,7 @@ def run_survey(ws: Workspace, config: Config, *, polygon: Polygon, forbidden: li
                 raise PlanningError("no seabed depth for the survey polygon (no map over it)",
                                     hint="set plan.survey.depth (--depth) or plan over a mapped workspace")
             # the altitude over the seabed, but never closer than the safety distance to the highest structure
-            z = max(ground + pc.survey.altitude, top + pc.vehicle.safety_distance + env.resolution)
+            z = max(ground + pc.survey.altitude, top + pc.vehicle.safety_distance + SURVEY_MARGIN)
         mission = plan_survey(polygon, config=pc, z=z, start=start, finish=finish, forbidden=forbidden, frame=env.frame)
         tracks = [e for e in mission.elements if e.motion is Motion.TRACK]
         width = swath_width(pc)
@@ -150,23 +150,6 @@ def run_scan(ws: Workspace, config: Config, *, object_id: str, force: bool = Fal
                        build=build, force=force)
 
 
-def scan_setup(vm, regions: list[dict], pc: PlanConfig) -> tuple[NextBestView, np.ndarray]:
-    """The NBV loop over the objects' regions (grown by the scanner's range), and its start above the first."""
-    lo = np.min([r["bbox_min"] for r in regions], axis=0) - pc.sensors.scanner_range
-    hi = np.max([r["bbox_max"] for r in regions], axis=0) + pc.sensors.scanner_range
-    lo[2] = min(r["bbox_min"][2] for r in regions) - 2.0
-    hi[2] = max(r["bbox_max"][2] for r in regions) + pc.scan.safety_distance + 4.0
-    grid = ScanGrid.of(vm, lo, hi)
-    targets = np.array([[*((np.array(r["bbox_min"][:2]) + r["bbox_max"][:2]) / 2), (r["bbox_min"][2] + r["bbox_max"][2]) / 2]
-                        for r in regions])
-    ground = min(r["bbox_min"][2] for r in regions) + pc.scan.safety_distance
-    nbv = NextBestView(grid, targets, pc, ground)
-    first = regions[0]
-    start = np.array([first["bbox_min"][0] - pc.scan.safety_distance, first["bbox_min"][1] - pc.scan.safety_distance,
-                      first["bbox_max"][2] + pc.scan.safety_distance + 1.0])
-    return nbv, start
-
-
 def run_tour(ws: Workspace, config: Config, *, objects: Path, start: np.ndarray, finish: np.ndarray | None,
              force: bool = False) -> StepResult:
     """The inspection tour over the objects' CP sets and targets."""
@@ -209,14 +192,7 @@ def run_coverage(dive: DiveInput, ws: Workspace, config: Config, *, force: bool 
         t0 = time.perf_counter()
         env = Environment.from_workspace(ws)
         with DiveLog(dive.log, options=config.ingest) as log:
-            track = log.nav_track()
-            left, _ = log.calibrations()
-            if left is None:
-                raise PlanningError(f"{dive.log} has no camera calibration", hint="the audit needs the left CameraInfo")
-            body_from_camera = log.tf_tree().lookup(log.options.body_frame, left.frame_id)
-            topic = log.topic_for(Role.STEREO_LEFT)
-            times = np.array([decode.stamp(m) for _, _, _, m in log.messages([topic])])
-        cams = camera_poses(track, body_from_camera, times, left)
+            cams = dive_cameras(log)
         dets = json.loads((ws.step_dir("map") / "detections.json").read_text())["detections"]
         result = {}
         with progress("coverage audit", total=len(dets)) as advance:

@@ -12,9 +12,12 @@ import open3d as o3d
 from scipy import ndimage
 
 from auvpost.geometry import quat_to_matrix
+from auvpost.io import decode
 from auvpost.io.nav import GapPolicy
+from auvpost.io.records import Role
 from auvpost.mapping.voxels import VoxelMap, logodds
 from auvpost.planning.config import PlanConfig
+from auvpost.planning.errors import PlanningError
 from auvpost.planning.raycast import dda_axis, dda_start
 
 SURFACE_P = 0.5  # occupied
@@ -54,6 +57,16 @@ def object_surface(vm: VoxelMap, bbox_min: np.ndarray, bbox_max: np.ndarray, mar
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
     pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(knn=16))
     return Surface(pts, ijk[keep], np.asarray(pcd.normals), 1.0 / (1.0 + np.exp(-lo[keep])))
+
+
+def dive_cameras(log) -> Cameras:
+    """The left camera's poses at every image of a dive log (logged navigation × the mounting transform from TF)."""
+    left, _ = log.calibrations()
+    if left is None:
+        raise PlanningError(f"{log.path} has no camera calibration", hint="the audit needs the left CameraInfo")
+    body_from_camera = log.tf_tree().lookup(log.options.body_frame, left.frame_id)
+    times = np.array([decode.stamp(m) for _, _, _, m in log.messages([log.topic_for(Role.STEREO_LEFT)])])
+    return camera_poses(log.nav_track(), body_from_camera, times, left)
 
 
 def camera_poses(track, body_from_camera: np.ndarray, times: np.ndarray, calibration) -> Cameras:

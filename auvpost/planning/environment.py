@@ -119,11 +119,11 @@ def load_polygon(text: str, what: str) -> Polygon:
             pts = [(float(p[0]), float(p[1])) for p in data]
         else:
             pts = [tuple(float(v) for v in pair.split(",")) for pair in text.split()]
-        poly = Polygon(pts)
+        poly = Polygon(pts) if len(pts) >= 3 else None
     except (ValueError, TypeError, IndexError, OSError) as err:
         raise PlanningError(f"{what}: cannot read a polygon from {text!r} ({err})",
                             hint="give 'x1,y1 x2,y2 x3,y3 …' in the map frame (m), or a file with that list") from None
-    if len(pts) < 3 or not poly.is_valid or poly.area <= 0:
+    if poly is None or not poly.is_valid or poly.area <= 0:
         raise PlanningError(f"{what}: {text!r} is not a valid polygon (3+ vertices, not self-intersecting)",
                             hint="give 'x1,y1 x2,y2 x3,y3 …' in the map frame (m)")
     return poly

@@ -38,7 +38,7 @@ class ScanGrid:
     state: np.ndarray  # int8 [i, j, k]
     origin: np.ndarray  # world corner of voxel [0, 0, 0]
     resolution: float
-    clearance: np.ndarray = field(default=None)  # m to the nearest unsafe voxel
+    clearance: np.ndarray = field(default=None)  # m from any point of a voxel to the nearest unsafe voxel (at least)
 
     @classmethod
     def of(cls, vm: VoxelMap, lo: np.ndarray, hi: np.ndarray) -> ScanGrid:
@@ -64,7 +64,8 @@ class ScanGrid:
         occ = self.state == OCCUPIED
         below_top = np.flip(np.maximum.accumulate(np.flip(occ, axis=2), axis=2), axis=2)  # under an occupied voxel
         unsafe = occ | (below_top & ((self.state == UNKNOWN) | (self.state == PREDICTED)))
-        self.clearance = ndimage.distance_transform_edt(~unsafe) * self.resolution - self.resolution / 2
+        # conservative for any point of a voxel: centre-to-centre distance less two half diagonals
+        self.clearance = ndimage.distance_transform_edt(~unsafe) * self.resolution - self.resolution * np.sqrt(3)
 
     def index(self, pts: np.ndarray) -> np.ndarray:
         return np.floor((np.asarray(pts, float) - self.origin) / self.resolution).astype(np.int64)
@@ -218,7 +219,8 @@ class NextBestView:
         while len(out) < sc.candidates and tries < 50 * sc.candidates:
             tries += 1
             p = self.rng.uniform(lo, hi)
-            if p[2] < self.ground_z or self.grid.clearance_at(p[None])[0] < safety:
+            # a voxel of margin: the view's own scan may show a surface a little nearer than the map did
+            if p[2] < self.ground_z or self.grid.clearance_at(p[None])[0] < safety + self.grid.resolution:
                 continue
             if np.min(np.linalg.norm(self.targets - p, axis=1)) > self.config.sensors.scanner_range:
                 continue
@@ -241,20 +243,33 @@ class NextBestView:
         return sorted(views, key=lambda v: -v.utility)
 
     def leg(self, a: np.ndarray, ha: float, view: View) -> np.ndarray | None:
-        """A safe path from pose (a, heading ha) to the view: Dubins legs along a straight or A* corridor."""
-        safety, g = self.config.scan.safety_distance, self.grid
+        """A safe path from pose (a, heading ha) to the view: Dubins legs along a straight or A* corridor. When the
+        last scan showed the vehicle nearer to a surface than the safety distance, the leg may start there but
+        must not get any nearer."""
+        g = self.grid
+        c0 = float(g.clearance_at(a[None])[0])
+        floor = min(self.config.scan.safety_distance, c0 - 1e-6)
         spacing = self.config.sample_spacing
         radius = self.config.scan.turn_radius
+
+        def clear(p: np.ndarray, q: np.ndarray) -> bool:
+            return bool(g.clearance_at(resample(np.array([p, q]), g.resolution / 2)).min() >= floor)
+
         corners = [a, view.position]
-        if g.clearance_at(resample(np.array(corners), g.resolution / 2)).min() < safety:
-            cells = _astar(g.clearance >= safety, g.index(a[None])[0], g.index(view.position[None])[0])
+        if not clear(a, view.position):
+            safe = g.clearance >= self.config.scan.safety_distance
+            if floor < self.config.scan.safety_distance:  # room to back off from where the vehicle is
+                idx = np.indices(safe.shape).reshape(3, -1).T
+                near = np.linalg.norm(g.centre(idx) - a, axis=1) <= self.config.scan.safety_distance
+                safe.reshape(-1)[near] |= g.clearance.reshape(-1)[near] >= floor
+            cells = _astar(safe, g.index(a[None])[0], g.index(view.position[None])[0])
             if len(cells) == 0:
                 return None
             pts = [a] + [g.centre(c) for c in cells[1:-1]] + [view.position]
             corners, i = [pts[0]], 0  # keep the corners a straight line cannot skip
             while i < len(pts) - 1:
                 j = len(pts) - 1
-                while j > i + 1 and g.clearance_at(resample(np.array([pts[i], pts[j]]), g.resolution / 2)).min() < safety:
+                while j > i + 1 and not clear(pts[i], pts[j]):
                     j -= 1
                 corners.append(pts[j])
                 i = j
@@ -263,9 +278,7 @@ class NextBestView:
             poses.append((*p, float(np.arctan2(q[1] - p[1], q[0] - p[0]))))
         poses.append((*view.position, view.yaw))
         path = route(poses, radius, spacing)
-        if g.clearance_at(path).min() < safety:
-            return None
-        return path
+        return path if g.clearance_at(path).min() >= floor else None
 
     def run(self, start: np.ndarray, heading: float, observe: Callable[[View], None],
             coverage: Callable[[], float] | None = None) -> tuple[list[View], list[np.ndarray], list[ScanRecord]]:
@@ -305,6 +318,23 @@ def scan_mission(views: list[View], legs: list[np.ndarray], object_id: str | Non
         elements.append(MissionElement(Motion.VIEW, path, Action.SCAN, object=object_id,
                                        view_direction=[round(c, 4) for c in direction]))
     return Mission("scan", frame, elements, config.vehicle.speed)
+
+
+def scan_setup(vm, regions: list[dict], pc: PlanConfig) -> tuple[NextBestView, np.ndarray]:
+    """The NBV loop over the objects' regions (grown by the scanner's range), and its start above the first."""
+    lo = np.min([r["bbox_min"] for r in regions], axis=0) - pc.sensors.scanner_range
+    hi = np.max([r["bbox_max"] for r in regions], axis=0) + pc.sensors.scanner_range
+    lo[2] = min(r["bbox_min"][2] for r in regions) - 2.0
+    hi[2] = max(r["bbox_max"][2] for r in regions) + pc.scan.safety_distance + 4.0
+    grid = ScanGrid.of(vm, lo, hi)
+    targets = np.array([[*((np.array(r["bbox_min"][:2]) + r["bbox_max"][:2]) / 2), (r["bbox_min"][2] + r["bbox_max"][2]) / 2]
+                        for r in regions])
+    ground = min(r["bbox_min"][2] for r in regions) + pc.scan.safety_distance
+    nbv = NextBestView(grid, targets, pc, ground)
+    first = regions[0]
+    start = np.array([first["bbox_min"][0] - pc.scan.safety_distance, first["bbox_min"][1] - pc.scan.safety_distance,
+                      first["bbox_max"][2] + pc.scan.safety_distance + 1.0])
+    return nbv, start
 
 
 def predicted_observer(nbv: NextBestView) -> Callable[[View], None]:

@@ -8,7 +8,7 @@ from scipy.spatial import cKDTree
 
 from auvpost.mapping.voxels import VoxelMap
 from auvpost.planning.config import PlanConfig
-from auvpost.planning.scan import NextBestView, View, scanner_directions
+from auvpost.planning.scan import NextBestView, View, scan_setup, scanner_directions
 from auvpost.sim.scene import Scene
 from auvpost.sim.sensors import RayScene
 
@@ -51,3 +51,12 @@ class SimulatedScanner:
             return 0.0
         d, _ = cKDTree(occ).query(samples, k=1)
         return float((d <= self.vm.resolution).mean())
+
+
+def simulate_scan(scene: Scene, vm: VoxelMap, regions: list[dict], config: PlanConfig) -> tuple[list, list, list]:
+    """The NBV loop of `plan scan` run against the true scene from the map vm (at the scan resolution): every view
+    is really scanned, so the loop stops on the true surface coverage. Returns (views, legs, per-view records)."""
+    nbv, start = scan_setup(vm, regions, config)
+    scanner = SimulatedScanner(scene, vm, nbv, config)
+    samples = object_surface_samples(scene)
+    return nbv.run(start, 0.0, scanner, lambda: scanner.coverage(samples))
