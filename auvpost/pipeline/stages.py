@@ -49,6 +49,16 @@ def run_map(dive: DiveInput, workspace: Workspace, config: Config, *, force: boo
     return run(dive, workspace, config, force=force)
 
 
+def run_coverage(dive: DiveInput, workspace: Workspace, config: Config, *, force: bool = False) -> StepResult:
+    from auvpost.planning.action import run_coverage
+    return run_coverage(dive, workspace, config, force=force)
+
+
+def run_photo_plans(dive: DiveInput, workspace: Workspace, config: Config, *, force: bool = False) -> StepResult:
+    from auvpost.planning.action import run_photo_plans
+    return run_photo_plans(workspace, config, force=force)
+
+
 def run_report(dive: DiveInput, workspace: Workspace, config: Config, *, force: bool = False) -> StepResult:
     from auvpost.report.action import run
     return run([workspace], workspace, config.report, force=force)
@@ -64,5 +74,8 @@ class StageType:
 STAGES: dict[str, StageType] = {
     "ingest": StageType("ingest", run_ingest, "read and check the log; options: the ingest section"),
     "map": StageType("map", run_map, "voxel, elevation and information maps, detections; options: the map section"),
+    "coverage": StageType("plan", run_coverage, "coverage audit of the dive (camera, sonar, gaps); options: the plan section"),
+    "plan_photo": StageType("plan", run_photo_plans, "RRT photo passes over every detected object for the next dive, "
+                                                     "checked; options: the plan section"),
     "report": StageType("report", run_report, "the dive's self-contained HTML report; options: the report section"),
 }

@@ -120,6 +120,15 @@ def run_photo(ws: Workspace, config: Config, *, object_id: str, gap: str | None 
     return ws.run_step(name, inputs=inputs, config=_cfg(config, object=object_id, gap=gap), build=build, force=force)
 
 
+def run_photo_plans(ws: Workspace, config: Config, *, force: bool = False) -> StepResult:
+    """Photo passes over every detected object (the follow-up dive), each its own plan; returns the last result
+    with the total time (a workspace whose map found nothing plans nothing)."""
+    dets = json.loads((ws.step_dir("map") / "detections.json").read_text())["detections"]
+    results = [run_photo(ws, config, object_id=d["matched_object"] or d["id"], force=force) for d in dets]
+    seconds = sum(r.seconds for r in results)
+    return StepResult("plan/photo", ws.step_dir("plan"), skipped=all(r.skipped for r in results), seconds=seconds)
+
+
 def _gap(ws: Workspace, object_id: str, gap: str) -> dict:
     path = ws.step_dir("plan/coverage") / "coverage.json"
     if not path.exists():

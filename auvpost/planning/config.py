@@ -19,8 +19,7 @@ class VehicleLimits:
 @dataclass
 class SensorLimits:
     mbes_swath_deg: float = 120.0  # full fan of the multibeam
-    camera_hfov_deg: float = 70.0
-    camera_vfov_deg: float = 55.0
+    camera_hfov_deg: float = 70.0  # sets the photo footprint of `plan photo` (the audit uses the logged intrinsics)
     camera_min_range: float = 1.0  # m, closer images are out of focus / overexposed
     camera_max_range: float = 6.0  # m, farther images are lost in the attenuation
     camera_max_incidence_deg: float = 60.0  # between the viewing ray and the surface normal
@@ -66,9 +65,7 @@ class ScanConfig:
 
 @dataclass
 class AuditConfig:
-    surface_spacing: float = 0.1  # m between the surface samples of an object
     min_views: int = 3  # views photogrammetry needs per surface point
-    zbuffer_scale: float = 0.25  # depth buffer resolution relative to the image
     margin: float = 1.0  # m around the object when its surface comes from the map
 
 

@@ -93,7 +93,7 @@ def plan_photo(env: Environment, info: Grid, *, bbox_min: np.ndarray, bbox_max: 
     rows, cols = np.nonzero(np.isfinite(g.values))
     cx, cy = g.cell_centers(rows, cols)
     inside = (cx >= x0) & (cx <= x1) & (cy >= y0) & (cy <= y1)
-    weights = np.nan_to_num(field.seen[rows[inside], cols[inside]])
+    weights = np.clip(np.nan_to_num(field.seen[rows[inside], cols[inside]]), 0.0, None)  # filters leave tiny negatives
     hot = np.column_stack([cx[inside], cy[inside]])
     p = weights / weights.sum() if weights.sum() > 0 else None
     root_pose = np.array([x0, y0, 0.0])

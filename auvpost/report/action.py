@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import tifffile
+import yaml
 
 from auvpost.config import as_dict
 from auvpost.io.workspace import MARKER, StepResult, Workspace, write_json, write_text
@@ -18,7 +19,7 @@ from auvpost.report.config import ReportConfig
 from auvpost.report.errors import ReportError
 
 STEP = "report"
-STEPS = ("ingest", "map")
+STEPS = ("ingest", "map", "plan/coverage")
 
 
 def _load_json(path: Path) -> dict | None:
@@ -52,6 +53,27 @@ def _slices(map_dir: Path, summary: dict, count: int):
     return out
 
 
+PLAN_KEYS = ("kind", "length_m", "duration_s", "min_clearance_m")
+
+
+def plan_steps(ws: Workspace) -> list[str]:
+    """The finished plans of a workspace (plan/<name>, the coverage audit aside)."""
+    root = ws.step_dir("plan")
+    if not root.is_dir():
+        return []
+    return sorted(f"plan/{d.name}" for d in root.iterdir() if d.is_dir() and d.name != "coverage" and (d / MARKER).exists())
+
+
+def _plans(ws: Workspace) -> dict[str, dict]:
+    out = {}
+    for step in plan_steps(ws):
+        folder = ws.step_dir(step)
+        mission = yaml.safe_load((folder / "mission.yaml").read_text())
+        path = np.concatenate([np.asarray(e["path"], float).reshape(-1, 3) for e in mission["elements"]])
+        out[step.split("/", 1)[1]] = {"summary": _load_json(folder / "summary.json"), "path": path}
+    return out
+
+
 def dive_section(ws: Workspace, cfg: ReportConfig) -> dict:
     """Everything the report shows of one workspace: numbers and figures (PNG bytes)."""
     info = _load_json(ws.step_dir("ingest") / "info.json")
@@ -59,7 +81,7 @@ def dive_section(ws: Workspace, cfg: ReportConfig) -> dict:
     if info is None and summary is None:
         raise ReportError(f"workspace {ws.root} has no finished step to report", hint="run `auvpost run` or `auvpost map` first")
     section: dict = {"name": ws.root.name, "workspace": str(ws.root), "figures": {}, "timings": {}}
-    for step in STEPS:
+    for step in (*STEPS, *plan_steps(ws)):
         marker = ws.marker(step)
         if marker:
             section["timings"][step] = marker.get("seconds", 0.0)
@@ -90,6 +112,18 @@ def dive_section(ws: Workspace, cfg: ReportConfig) -> dict:
         section["figures"]["information"] = figures.grid(_grid(map_dir / "information.tif"), extent, "information I = B * G",
                                                          "I", detections, cfg.dpi)
         section["figures"]["occupancy slices"] = figures.occupancy_slices(_slices(map_dir, summary, cfg.occupancy_slices), cfg.dpi)
+    coverage = _load_json(ws.step_dir("plan/coverage") / "coverage.json")
+    if coverage:
+        section["coverage"] = {oid: {k: v for k, v in c.items() if k != "gaps"} | {"gaps": len(c["gaps"]),
+                               "largest_gap_m2": c["gaps"][0]["area_m2"] if c["gaps"] else 0.0}
+                               for oid, c in coverage["objects"].items()}
+    plans = _plans(ws)
+    if plans:
+        section["plans"] = {name: {k: p["summary"].get(k) for k in PLAN_KEYS} | {"check_ok": p["summary"]["check"]["ok"]}
+                            for name, p in plans.items()}
+        if summary:
+            section["figures"]["plans"] = figures.plans(_grid(map_dir / "elevation.tif"), extent,
+                                                        {n: p["path"] for n, p in plans.items()}, detections, cfg.dpi)
     if section["timings"]:
         section["figures"]["timings"] = figures.timings(section["timings"], cfg.dpi)
     return section
@@ -142,6 +176,15 @@ def render_html(sections: list[dict]) -> str:
                                 [[d["id"], d["centroid"], d["height"], d["area"], d["score"], d["matched_object"]]
                                  for d in s["detections"]]))
         parts += [_img(png, name) for name, png in s["figures"].items()]
+        if "coverage" in s:
+            parts.append("<h3>Coverage audit</h3>" + _table(
+                ["object", "surface m²", "images", "camera seen", "≥ min views", "sonar confirmed", "gaps", "largest gap m²"],
+                [[oid, c["surface_area_m2"], c["images"], c["camera_seen"], c["camera_seen_min_views"], c["sonar_confirmed"],
+                  c["gaps"], c["largest_gap_m2"]] for oid, c in s["coverage"].items()]))
+        if "plans" in s:
+            parts.append("<h3>Plans for the next dive</h3>" + _table(
+                ["plan", *PLAN_KEYS, "check"],
+                [[name, *[p[k] for k in PLAN_KEYS], "ok" if p["check_ok"] else "FAILED"] for name, p in s["plans"].items()]))
         if s["timings"]:
             parts.append(_table(["step", "seconds"], [[k, v] for k, v in s["timings"].items()]))
     parts.append("</body></html>")
@@ -150,8 +193,8 @@ def render_html(sections: list[dict]) -> str:
 
 def run(workspaces: list[Workspace], target: Workspace, cfg: ReportConfig, *, force: bool = False) -> StepResult:
     """Write target/report/report.html and report.json for the workspaces."""
-    inputs = {f"{ws.root.name}/{step}": ws.step_dir(step) / MARKER for ws in workspaces for step in STEPS
-              if (ws.step_dir(step) / MARKER).exists()}
+    inputs = {f"{ws.root.name}/{step}": ws.step_dir(step) / MARKER for ws in workspaces
+              for step in (*STEPS, *plan_steps(ws)) if (ws.step_dir(step) / MARKER).exists()}
     if not inputs:
         raise ReportError("nothing to report: no finished step in " + ", ".join(str(w.root) for w in workspaces),
                           hint="run `auvpost run` or `auvpost map` first")

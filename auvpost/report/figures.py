@@ -64,6 +64,25 @@ def grid(values: np.ndarray, extent: tuple[float, float, float, float], title: s
     return _png(fig, dpi)
 
 
+def plans(elevation: np.ndarray, extent: tuple[float, float, float, float], paths: dict[str, np.ndarray],
+          detections: list[dict], dpi: int) -> bytes:
+    """The planned tracks over the elevation map."""
+    fig, ax = plt.subplots(figsize=(7, 6))
+    im = ax.imshow(elevation, origin="lower", extent=extent, cmap="gray")
+    fig.colorbar(im, ax=ax, label="z (m)", shrink=0.8)
+    for name, path in paths.items():
+        ax.plot(path[:, 0], path[:, 1], lw=1.0, label=name)
+    for d in detections:
+        (x0, y0), (x1, y1) = d["bbox_min"][:2], d["bbox_max"][:2]
+        ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec="red", lw=1.0))
+    ax.set_aspect("equal")
+    ax.legend(loc="best", fontsize=7)
+    ax.set_title("plans for the next dive")
+    ax.set_xlabel("x east (m)")
+    ax.set_ylabel("y north (m)")
+    return _png(fig, dpi)
+
+
 def occupancy_slices(slices: list[tuple[float, np.ndarray, tuple[float, float, float, float]]], dpi: int) -> bytes:
     """Horizontal slices of the voxel map: occupied, free and unknown voxels at several heights."""
     fig, axes = plt.subplots(1, len(slices), figsize=(4 * len(slices), 4), squeeze=False)

@@ -43,7 +43,9 @@ def test_inspection_report_opens_offline_and_is_not_blank(tmp_path):
     assert img.std() > 20 and (img < 128).mean() > 0.01  # text and figures, not a blank page
     report = json.loads((page.parent / "report.json").read_text())
     (dive,) = report["dives"]
-    assert {"trajectory", "elevation", "information", "occupancy slices", "timings", "navigation error"} <= set(dive["figures"])
+    assert {"trajectory", "elevation", "information", "occupancy slices", "timings", "navigation error", "plans"} <= set(dive["figures"])
+    assert 0 < dive["coverage"]["manifold_1"]["camera_seen"] <= 1 and dive["plans"]["photo_manifold_1"]["check_ok"]
+    assert "Coverage audit" in text and "Plans for the next dive" in text
     png = base64.b64decode(dive["figures"]["elevation"])
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
     assert [d["matched_object"] for d in dive["detections"]] == ["manifold_1"]
