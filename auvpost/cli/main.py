@@ -326,14 +326,15 @@ def plan_photo(
 def plan_scan(
     ws: Annotated[Path, typer.Argument(metavar="WS", help="Workspace with a map.")],
     object_id: Annotated[str, typer.Option("--object", help="The object (objects.yaml id or detection id).")],
+    gap: Annotated[Optional[str], typer.Option(help="Scan only this gap of `plan coverage` (e.g. gap_1).")] = None,
     force: Annotated[bool, typer.Option("--force", help="Redo the plan even if it is up to date.")] = False,
     config: ConfigOpt = None,
 ) -> None:
-    """Next-best-view scanning of a tall object on the voxel map."""
+    """Next-best-view scanning of a tall object (or of one coverage gap) on the voxel map."""
     from auvpost.io.workspace import Workspace
     from auvpost.planning.action import run_scan
 
-    _print_plan(run_scan(Workspace(ws), _plan_config(config), object_id=object_id, force=force))
+    _print_plan(run_scan(Workspace(ws), _plan_config(config), object_id=object_id, gap=gap, force=force))
 
 
 @plan_app.command("tour")

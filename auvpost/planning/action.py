@@ -140,23 +140,27 @@ def _gap(ws: Workspace, object_id: str, gap: str) -> dict:
     raise PlanningError(f"no gap '{gap}' of object '{object_id}' in {path}", hint="see its gaps list")
 
 
-def run_scan(ws: Workspace, config: Config, *, object_id: str, force: bool = False) -> StepResult:
-    """Next-best views of an object, planned on the map (each view's scan predicted from the map)."""
+def run_scan(ws: Workspace, config: Config, *, object_id: str, gap: str | None = None, force: bool = False) -> StepResult:
+    """Next-best views of an object (or of one gap of the coverage audit), planned on the map (each view's scan
+    predicted from the map)."""
     pc = config.plan
+    inputs = _map_inputs(ws)
+    if gap is not None:
+        inputs["gaps"] = ws.step_dir("plan/coverage") / "coverage.json"
 
     def build(out: Path) -> None:
         env = Environment.from_workspace(ws)
-        region = object_region(ws, object_id)
+        region = _gap(ws, object_id, gap) if gap is not None else object_region(ws, object_id)
         vm = env.voxels.coarsened(pc.scan.resolution)
         nbv, start = scan_setup(vm, [region], pc)
         views, legs, history = nbv.run(start, 0.0, predicted_observer(nbv))
         mission = scan_mission(views, legs, object_id, pc, env.frame)
-        _publish(out, mission, env, pc, {"object": object_id, "views": len(views),
+        _publish(out, mission, env, pc, {"object": object_id, "gap": gap, "views": len(views),
                                          "frontier_per_view": [h.frontier for h in history[1:]],
                                          "path_length_per_view_m": [round(h.path_length_m, 2) for h in history[1:]]})
 
-    return ws.run_step(f"plan/scan_{object_id}", inputs=_map_inputs(ws), config=_cfg(config, object=object_id),
-                       build=build, force=force)
+    name = f"plan/scan_{object_id}" + (f"_{gap}" if gap else "")
+    return ws.run_step(name, inputs=inputs, config=_cfg(config, object=object_id, gap=gap), build=build, force=force)
 
 
 def run_tour(ws: Workspace, config: Config, *, objects: Path, start: np.ndarray, finish: np.ndarray | None,

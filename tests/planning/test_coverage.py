@@ -96,6 +96,10 @@ def test_coverage_command_and_photo_of_a_gap(sample_ws):
     assert result.exit_code == 0, result.stderr
     s = json.loads((sample_ws / "plan" / f"photo_manifold_1_{gaps[0]['id']}" / "summary.json").read_text())
     assert s["check"]["ok"] and s["gap"] == gaps[0]["id"]
+    result = run_cli("plan", "scan", sample_ws, "--object", "manifold_1", "--gap", gaps[0]["id"])
+    assert result.exit_code == 0, result.stderr
+    s = json.loads((sample_ws / "plan" / f"scan_manifold_1_{gaps[0]['id']}" / "summary.json").read_text())
+    assert s["check"]["ok"] and s["views"] >= 1
 
 
 def test_occlusion_matters(audit_inputs):
