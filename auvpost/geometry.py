@@ -53,3 +53,13 @@ def transform_matrix(translation: np.ndarray, rotation: np.ndarray) -> np.ndarra
     out[:3, :3] = quat_to_matrix(rotation)
     out[:3, 3] = translation
     return out
+
+
+def project_to_camera(points: np.ndarray, world_from_cam: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(viewing vectors camera → point (N, 3), distances (N,), depths z (N,), pixel u, v (N,)) of world points in a
+    pinhole camera (OpenCV axes: z forward, x right, y down); u, v are meaningless where z ≤ 0."""
+    v = np.asarray(points, float) - world_from_cam[:3, 3]
+    local = v @ world_from_cam[:3, :3]
+    z = local[:, 2]
+    safe = np.where(z > 1e-9, z, 1e-9)
+    return v, np.linalg.norm(v, axis=1), z, K[0, 0] * local[:, 0] / safe + K[0, 2], K[1, 1] * local[:, 1] / safe + K[1, 2]

@@ -242,6 +242,37 @@ def report(
     typer.echo(str(result.directory / "report.html"))
 
 
+@app.command()
+@guarded
+def reconstruct(
+    source: Annotated[Path, typer.Argument(metavar="INPUT", help="A dive folder / log, or a folder of images.")],
+    out: Annotated[Path, typer.Option("--out", help="The workspace folder.")],
+    object_id: Annotated[Optional[str], typer.Option("--object", help="Only the images that see this object.")] = None,
+    start: Annotated[Optional[float], typer.Option(help="First image time (s, header stamp).")] = None,
+    stop: Annotated[Optional[float], typer.Option(help="Last image time (s).")] = None,
+    objects: Annotated[Optional[Path], typer.Option(help="objects.yaml (default: the dive folder's).")] = None,
+    truth: Annotated[Optional[Path], typer.Option(help="The dive's truth/ folder (default: found beside the log).")] = None,
+    no_correction: Annotated[bool, typer.Option("--no-correction", help="No grey-world + CLAHE correction.")] = False,
+    force: Annotated[bool, typer.Option("--force", help="Redo the step even if it is up to date.")] = False,
+    config: ConfigOpt = None,
+) -> None:
+    """A photogrammetric, textured 3D model: SfM (pycolmap), SGBM + TSDF, texture; accuracy when the truth is known."""
+    from auvpost.config import load_config
+    from auvpost.io.workspace import Workspace
+    from auvpost.photogrammetry.action import run as run_reconstruct
+
+    options = {k: v for k, v in {"object": object_id, "start": start, "stop": stop}.items() if v is not None}
+    if no_correction:
+        options["correct"] = False
+    folder = source if source.is_dir() else source.parent
+    cfg = load_config(dive_dir=folder, config_file=config, overrides={"reconstruct": options} if options else None)
+    result = run_reconstruct(source, Workspace(out), cfg, objects=objects, truth=truth, force=force)
+    m = json.loads((result.directory / "metrics.json").read_text())
+    state = "up to date, skipped" if result.skipped else f"{result.seconds:.1f} s"
+    typer.echo(f"{result.directory} ({state}): {m['images_registered']}/{m['images_selected']} images registered, "
+               f"scale error {m['scale_error']}, F@2cm {m.get('fscore', {}).get('0.02')}")
+
+
 plan_app = typer.Typer(no_args_is_help=True, help="Plan the follow-up dive, and audit the coverage of this one.")
 app.add_typer(plan_app, name="plan")
 PointOpt = Annotated[Optional[str], typer.Option(help="'x,y' or 'x,y,z' in the map frame, m.")]

@@ -1,0 +1,180 @@
+"""`auvpost reconstruct`: images → SfM → dense TSDF → cleaned, textured mesh in WS/reconstruct/ (docs/reconstruct.md)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+import open3d as o3d
+
+from auvpost.config import Config, as_dict
+from auvpost.geometry import matrix_to_quat
+from auvpost.io.bag import DiveLog, find_log
+from auvpost.io.dive import DiveInput
+from auvpost.io.errors import IngestError
+from auvpost.io.objects import load_objects
+from auvpost.io.workspace import StepResult, Workspace, write_json, write_text
+from auvpost.photogrammetry import metrics
+from auvpost.photogrammetry.dense import clean, fuse_stereo, mesh_from_points
+from auvpost.photogrammetry.errors import ReconstructionError
+from auvpost.photogrammetry.images import ImageSet, from_dive, from_folder
+from auvpost.photogrammetry.sfm import run_sfm, similarity
+from auvpost.photogrammetry.texture import bake, export
+from auvpost.planning.coverage import camera_poses
+from auvpost.sim.navigation import load_trajectory
+
+STEP = "reconstruct"
+
+
+def _region(object_id: str, objects: Path | None, ws: Workspace) -> tuple[np.ndarray, np.ndarray]:
+    """An object's box (world): its map detection when the workspace has one, else its objects.yaml mesh or CPs."""
+    det_path = ws.step_dir("map") / "detections.json"
+    if det_path.exists():
+        for d in json.loads(det_path.read_text())["detections"]:
+            if object_id in (d["matched_object"], d["id"]):
+                return np.array(d["bbox_min"]), np.array(d["bbox_max"])
+    for obj in load_objects(objects) if objects is not None else []:
+        if obj.id == object_id:
+            pts = obj.to_world(np.array([p for s in obj.cp_sets.values() for p in s.values()]))
+            return np.minimum(pts.min(0), obj.position), np.maximum(pts.max(0), obj.position)
+    raise ReconstructionError(f"object '{object_id}' is neither in {det_path} nor in the object file",
+                              hint="map the dive first or give --objects objects.yaml")
+
+
+def _is_log(path: Path) -> bool:
+    try:
+        find_log(path)
+        return True
+    except IngestError:
+        return False
+
+
+def run(source: Path, ws: Workspace, config: Config, *, objects: Path | None = None, truth: Path | None = None,
+        force: bool = False) -> StepResult:
+    """Reconstruct the object(s) seen in a dive log or an image folder."""
+    rc = config.reconstruct
+    source = Path(source)
+    is_log = _is_log(source)
+    dive = DiveInput.resolve(source, objects=objects, truth=truth) if is_log else None
+    if dive is not None:
+        objects, truth = dive.objects, dive.truth
+    inputs = {"source": dive.log if dive is not None else source}
+    if truth is not None:
+        inputs["truth"] = Path(truth) / "trajectory.csv"
+
+    def build(out: Path) -> None:
+        t_start = time.perf_counter()
+        work = out / "work"
+        region = _region(rc.object, objects, ws) if rc.object else None
+        if dive is not None:
+            with DiveLog(dive.log, options=config.ingest) as log:
+                images = from_dive(log, work / "images", rc, region=region)
+        else:
+            images = from_folder(source, work / "images", rc)
+        sparse = run_sfm(images, work, rc)
+        sparse.reconstruction.write(str(_fresh(out / "sparse")))
+        box = None
+        if region is not None and rc.crop_to_object:
+            box = (region[0] - rc.region_margin, region[1] + rc.region_margin)
+        t0 = time.perf_counter()
+        if images.stereo and images.right_from_left is not None and images.left is not None:
+            raw = fuse_stereo(images, sparse, rc)
+        else:
+            raw = mesh_from_points(sparse)
+        mesh = clean(raw, rc.target_triangles, box)
+        t_dense = time.perf_counter() - t0
+        if len(mesh.triangles) == 0:
+            raise ReconstructionError("the dense reconstruction is empty", hint="check max_depth and the image overlap")
+        names = [n for n in images.names if n in sparse.world_from_left]
+        poses = [sparse.world_from_left[n] for n in names]
+        t0 = time.perf_counter()
+        cal = images.left if images.left is not None else _calibration_of(sparse)
+        corners, faces, uv, texture = bake(mesh, [images.root / "left" / n for n in names], poses, cal,
+                                           rc.texture_size, rc.max_depth)
+        export(out, corners, faces, uv, texture)
+        t_texture = time.perf_counter() - t0
+        _write_cameras(out / "cameras.csv", images, sparse)
+        stats = {
+            "images_total": images.total * (2 if images.stereo else 1), "images_selected": sparse.images,
+            "images_registered": sparse.registered, "registered_share": round(sparse.registered / max(sparse.images, 1), 4),
+            "dropped": images.dropped, "stereo": images.stereo, "metric_scale": sparse.metric,
+            "triangles": len(mesh.triangles), "sparse_points": sparse.reconstruction.num_points3D(),
+            "seconds_sfm": {k: round(v, 2) for k, v in sparse.seconds.items()}, "seconds_dense": round(t_dense, 2),
+            "seconds_texture": round(t_texture, 2), "frame": "map" if images.priors is not None else "model",
+        }
+        stats.update(_scale_and_accuracy(images, sparse, mesh, truth, box, rc.max_depth))
+        stats["seconds"] = round(time.perf_counter() - t_start, 2)
+        o3d.io.write_triangle_mesh(str(work / "mesh_vertex_colours.ply"), mesh)
+        shutil.rmtree(work / "images")
+        write_json(out / "metrics.json", stats)
+
+    cfg = {"ingest": as_dict(config.ingest), "reconstruct": as_dict(rc)}
+    return ws.run_step(STEP, inputs=inputs, config=cfg, build=build, force=force)
+
+
+def _fresh(path: Path) -> Path:
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def _calibration_of(sparse):
+    """The first camera of the model as a CameraCalibration (mono folders without calibration)."""
+    from auvpost.io.records import CameraCalibration
+
+    cam = next(iter(sparse.reconstruction.cameras.values()))
+    K = cam.calibration_matrix()
+    return CameraCalibration(cam.width, cam.height, K, np.zeros(5), np.eye(3), np.hstack([K, np.zeros((3, 1))]),
+                             "plumb_bob", "camera")
+
+
+def _write_cameras(path: Path, images: ImageSet, sparse) -> None:
+    """name, t, refined x y z qx qy qz qw (left camera → world) and the navigation prior x y z, per registered image."""
+    rows = ["name,t,x,y,z,qx,qy,qz,qw,nav_x,nav_y,nav_z,nav_difference_m"]
+    for i, n in enumerate(images.names):
+        pose = sparse.world_from_left.get(n)
+        if pose is None:
+            continue
+        q = matrix_to_quat(pose[:3, :3])
+        t = f"{images.times[i]:.3f}" if images.times is not None else ""
+        nav = images.priors[i] if images.priors is not None else None
+        tail = ",,," if nav is None else f"{nav[0]:.4f},{nav[1]:.4f},{nav[2]:.4f},{np.linalg.norm(pose[:3, 3] - nav):.4f}"
+        rows.append(f"{n},{t},{pose[0, 3]:.4f},{pose[1, 3]:.4f},{pose[2, 3]:.4f},{q[0]:.6f},{q[1]:.6f},{q[2]:.6f},{q[3]:.6f},{tail}")
+    write_text(path, "\n".join(rows) + "\n")
+
+
+def _scale_and_accuracy(images: ImageSet, sparse, mesh, truth: Path | None, box, max_depth: float) -> dict:
+    """Scale error of the model (against the true camera centres, else the navigation's) and, with the truth, the
+    registered model's accuracy against the surfaces the cameras could see."""
+    names = [n for n in images.names if n in sparse.world_from_left]
+    model_c = np.array([sparse.world_from_left[n][:3, 3] for n in names])
+    index = {n: i for i, n in enumerate(images.names)}
+    out: dict = {"scale_error": None, "scale_reference": None}
+    reference = None
+    if truth is not None and images.times is not None and (Path(truth) / "trajectory.csv").exists():
+        track = load_trajectory(Path(truth) / "trajectory.csv")
+        true = camera_poses(track, images.body_from_left, images.times, images.left).centres  # the true camera centres
+        reference, kind = true[[index[n] for n in names]], "truth"
+    elif images.priors is not None:
+        reference, kind = images.priors[[index[n] for n in names]], "navigation"
+    if reference is None or len(model_c) < 3:
+        return {**out, "scale_reference": "none (arbitrary scale)" if not sparse.metric else "none"}
+    s, r, t = similarity(model_c, reference)
+    out["scale_error"], out["scale_reference"] = round(abs(s - 1.0), 6), kind
+    out["camera_position_rmse_m"] = round(float(np.sqrt(np.mean(np.sum((model_c @ (s * r).T + t - reference) ** 2, 1)))), 4)
+    if kind != "truth" or not (Path(truth) / "scene.ply").exists():
+        return out
+    align = np.eye(4)
+    align[:3, :3], align[:3, 3] = s * r, t
+    registered = o3d.geometry.TriangleMesh(mesh)
+    registered.transform(align)
+    poses = [align @ sparse.world_from_left[n] for n in names]
+    poses = [np.block([[p[:3, :3] / s, p[:3, 3:4]], [np.zeros((1, 3)), np.ones((1, 1))]]) for p in poses]
+    scene = o3d.io.read_triangle_mesh(str(Path(truth) / "scene.ply"))
+    eval_box = box if box is not None else (np.asarray(registered.get_min_bound()), np.asarray(registered.get_max_bound()))
+    truth_pts = metrics.visible_samples(scene, poses, images.left, max_depth, eval_box)
+    sample = metrics.sample(registered, 200_000)
+    registered.transform(metrics.refine_registration(sample, truth_pts))
+    return {**out, **metrics.evaluate(registered, truth_pts), "truth_samples": int(len(truth_pts))}

@@ -1,0 +1,28 @@
+"""Configuration of `auvpost reconstruct` (section `reconstruct` of auvpost.yaml). Lengths m, times s."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass
+class ReconstructConfig:
+    start: float | None = None  # s, header time: first image used (None: from the start)
+    stop: float | None = None  # s: last image used
+    object: str | None = None  # keep the images that see this object (id in objects.yaml or a map detection)
+    region_margin: float = 1.0  # m around the object's box for the image selection
+    blur_ratio: float = 0.35  # drop an image whose sharpness (variance of the Laplacian) is below this × the median
+    empty_std: float = 4.0  # drop an image whose grey-level σ is below this (nothing in view)
+    correct: bool = True  # grey-world + CLAHE for matching and texture
+    clahe_clip: float = 2.0
+    sequential_overlap: int = 10  # images matched with each of the next ones in time
+    spatial_neighbors: int = 20  # images matched by navigation proximity (0: no spatial matching)
+    spatial_max_distance: float = 6.0  # m between camera priors for spatial matching
+    prior_sigma: float = 0.5  # m, σ of the navigation position priors
+    max_depth: float = 5.0  # m: stereo depth used for fusion
+    voxel: float = 0.02  # m, TSDF voxel edge
+    sgbm_disparities: int = 64  # a multiple of 16
+    sgbm_block: int = 5
+    target_triangles: int = 150000  # decimation
+    texture_size: int = 2048  # px, square texture atlas
+    crop_to_object: bool = True  # with `object`, keep the mesh within the object's box (+ region_margin)

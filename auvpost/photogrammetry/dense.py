@@ -1,0 +1,99 @@
+"""Dense geometry on the CPU: OpenCV SGBM on the rectified stereo pairs → depth → Open3D TSDF (VoxelBlockGrid) →
+marching cubes; or, for mono images, Poisson over the SfM points. Memory follows the TSDF volume, not the images."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import open3d as o3d
+
+from auvpost.photogrammetry.config import ReconstructConfig
+from auvpost.photogrammetry.images import ImageSet
+from auvpost.photogrammetry.sfm import SparseModel
+from auvpost.progress import progress
+
+MIN_DEPTH_PIXELS = 2000  # fewer valid depths: the pair adds nothing
+
+
+def _rectification(images: ImageSet):
+    """Rectification maps from the CameraInfos (their R and P) or, for a folder, from cv2.stereoRectify."""
+    lc, rc = images.left, images.right
+    size = (lc.width, lc.height)
+    if np.allclose(rc.P[0, 3], 0.0):  # a folder's calibration: rectify from the rig
+        rfl = images.right_from_left
+        r1, r2, p1, p2, *_ = cv2.stereoRectify(lc.K, lc.D, rc.K, rc.D, size, rfl[:3, :3], rfl[:3, 3].reshape(3, 1), alpha=0)
+    else:
+        r1, r2, p1, p2 = lc.R, rc.R, lc.P, rc.P
+    maps = (cv2.initUndistortRectifyMap(lc.K, lc.D, r1, p1[:3, :3], size, cv2.CV_32FC1),
+            cv2.initUndistortRectifyMap(rc.K, rc.D, r2, p2[:3, :3], size, cv2.CV_32FC1))
+    baseline = -p2[0, 3] / p2[0, 0]
+    return maps, r1, p1[:3, :3], baseline
+
+
+def fuse_stereo(images: ImageSet, sparse: SparseModel, config: ReconstructConfig, world_align=None) -> o3d.geometry.TriangleMesh:
+    """TSDF fusion of every registered pair's SGBM depth; world_align (4 × 4) maps the model into the output frame."""
+    (m1, m2), r_rect, k_rect, baseline = _rectification(images)
+    f = k_rect[0, 0]
+    sgbm = cv2.StereoSGBM_create(minDisparity=0, numDisparities=config.sgbm_disparities, blockSize=config.sgbm_block,
+                                 P1=8 * 3 * config.sgbm_block ** 2, P2=32 * 3 * config.sgbm_block ** 2,
+                                 uniquenessRatio=10, speckleWindowSize=100, speckleRange=2,
+                                 mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+    device = o3d.core.Device("CPU:0")
+    vbg = o3d.t.geometry.VoxelBlockGrid(attr_names=("tsdf", "weight", "color"), attr_dtypes=(o3d.core.float32,) * 3,
+                                        attr_channels=((1), (1), (3)), voxel_size=config.voxel, block_resolution=16,
+                                        block_count=50000, device=device)
+    intrinsic = o3d.core.Tensor(k_rect, o3d.core.float64)
+    align = np.eye(4) if world_align is None else world_align
+    names = [n for n in images.names if n in sparse.world_from_left]
+    with progress("fusing stereo depth", total=len(names)) as advance:
+        for name in names:
+            advance(1)
+            left = cv2.remap(cv2.imread(str(images.root / "left" / name)), *m1, cv2.INTER_LINEAR)
+            right = cv2.remap(cv2.imread(str(images.root / "right" / name)), *m2, cv2.INTER_LINEAR)
+            disp = sgbm.compute(left, right).astype(np.float32) / 16.0
+            depth = np.where(disp > 1.0, f * baseline / np.maximum(disp, 1e-6), 0.0).astype(np.float32)
+            depth[depth > config.max_depth] = 0.0
+            if (depth > 0).sum() < MIN_DEPTH_PIXELS:
+                continue
+            world_from_rect = align @ sparse.world_from_left[name] @ np.block([[r_rect.T, np.zeros((3, 1))], [np.zeros((1, 3)), np.ones((1, 1))]])
+            extrinsic = o3d.core.Tensor(np.linalg.inv(world_from_rect), o3d.core.float64)
+            d_img = o3d.t.geometry.Image(o3d.core.Tensor(depth))
+            c_img = o3d.t.geometry.Image(o3d.core.Tensor(cv2.cvtColor(left, cv2.COLOR_BGR2RGB).astype(np.float32) / 255.0))
+            blocks = vbg.compute_unique_block_coordinates(d_img, intrinsic, extrinsic, 1.0, config.max_depth)
+            vbg.integrate(blocks, d_img, c_img, intrinsic, intrinsic, extrinsic, 1.0, config.max_depth)
+    return vbg.extract_triangle_mesh().to_legacy()
+
+
+def mesh_from_points(sparse: SparseModel, world_align=None) -> o3d.geometry.TriangleMesh:
+    """Mono images: screened Poisson over the SfM points (coarse, but a model)."""
+    pts = np.array([p.xyz for p in sparse.reconstruction.points3D.values()])
+    cols = np.array([p.color for p in sparse.reconstruction.points3D.values()]) / 255.0
+    if world_align is not None:
+        pts = pts @ world_align[:3, :3].T + world_align[:3, 3]
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+    pcd.colors = o3d.utility.Vector3dVector(cols)
+    pcd.estimate_normals()
+    pcd.orient_normals_consistent_tangent_plane(10)
+    mesh, density = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(pcd, depth=8)
+    density = np.asarray(density)
+    mesh.remove_vertices_by_mask(density < np.quantile(density, 0.1))
+    return mesh
+
+
+def clean(mesh: o3d.geometry.TriangleMesh, target_triangles: int, box=None) -> o3d.geometry.TriangleMesh:
+    """Crop, drop small pieces and degenerate faces, decimate to the target."""
+    if box is not None:
+        mesh = mesh.crop(o3d.geometry.AxisAlignedBoundingBox(*box))
+    mesh.remove_degenerate_triangles()
+    mesh.remove_duplicated_triangles()
+    mesh.remove_duplicated_vertices()
+    if len(mesh.triangles):
+        clusters, counts, _ = mesh.cluster_connected_triangles()
+        clusters, counts = np.asarray(clusters), np.asarray(counts)
+        mesh.remove_triangles_by_mask(counts[clusters] < max(50, 0.01 * counts.max()))
+        mesh.remove_unreferenced_vertices()
+    if len(mesh.triangles) > target_triangles:
+        mesh = mesh.simplify_quadric_decimation(target_triangles)
+    mesh.remove_unreferenced_vertices()
+    mesh.compute_vertex_normals()
+    return mesh

@@ -1,0 +1,173 @@
+"""The images of a reconstruction: taken from a dive log (stereo pairs, calibrations, navigation priors) or from a
+folder of images, selected (time window, region, blur, emptiness), corrected, and written for SfM."""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from auvpost.errors import read_yaml
+from auvpost.io.records import CameraCalibration, Role
+from auvpost.photogrammetry.config import ReconstructConfig
+from auvpost.photogrammetry.correction import correct, sharpness
+from auvpost.photogrammetry.errors import ReconstructionError
+from auvpost.planning.coverage import camera_poses
+from auvpost.progress import progress
+
+IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".tif", ".tiff")
+
+
+@dataclass
+class ImageSet:
+    """Images written under `root` as left/NAME (and right/NAME for stereo pairs), in time order."""
+
+    root: Path
+    names: list[str]  # file names shared by left/ and right/
+    stereo: bool
+    left: CameraCalibration | None
+    right: CameraCalibration | None
+    right_from_left: np.ndarray | None  # 4 × 4: left camera frame → right camera frame
+    priors: np.ndarray | None  # (N, 3) world centres of the left camera from navigation (m)
+    times: np.ndarray | None
+    world_from_left: np.ndarray | None = None  # (N, 4, 4) navigation poses of the left camera
+    body_from_left: np.ndarray | None = None  # 4 × 4 camera mount (dive logs)
+    total: int = 0  # images offered before the selection
+    dropped: dict[str, int] = field(default_factory=dict)
+
+    def paths(self, side: str = "left") -> list[Path]:
+        return [self.root / side / n for n in self.names]
+
+
+def _in_region(world_from_cam: np.ndarray, cal: CameraCalibration, lo: np.ndarray, hi: np.ndarray, reach: float) -> bool:
+    """The box's centre is in the image and the box within reach of the camera."""
+    centre = (lo + hi) / 2
+    p = np.linalg.inv(world_from_cam) @ np.append(centre, 1.0)
+    if p[2] <= 0:
+        return False
+    u, v = cal.K[0, 0] * p[0] / p[2] + cal.K[0, 2], cal.K[1, 1] * p[1] / p[2] + cal.K[1, 2]
+    nearest = np.clip(world_from_cam[:3, 3], lo, hi)
+    return 0 <= u < cal.width and 0 <= v < cal.height and np.linalg.norm(nearest - world_from_cam[:3, 3]) <= reach
+
+
+def _write(path: Path, img: np.ndarray) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(path), img, [cv2.IMWRITE_JPEG_QUALITY, 95]):
+        raise ReconstructionError(f"cannot write {path}", hint="check the disk space of the workspace")
+
+
+def _drop_poor(root: Path, names: list[str], measures: list[tuple[float, float]], stereo: bool,
+               config: ReconstructConfig) -> tuple[list[int], dict[str, int]]:
+    sharp = np.array([m[0] for m in measures])
+    grey = np.array([m[1] for m in measures])
+    empty = grey < config.empty_std
+    blurred = ~empty & (sharp < config.blur_ratio * np.median(sharp[~empty])) if (~empty).any() else np.zeros_like(empty)
+    for i in np.flatnonzero(empty | blurred):
+        for side in ("left", "right") if stereo else ("left",):
+            (root / side / names[i]).unlink(missing_ok=True)
+    return [i for i in range(len(names)) if not (empty[i] or blurred[i])], {"blurred": int(blurred.sum()), "empty": int(empty.sum())}
+
+
+def from_dive(log, root: Path, config: ReconstructConfig, *, region: tuple[np.ndarray, np.ndarray] | None) -> ImageSet:
+    """Stereo pairs of the log (streamed), with the left camera's navigation pose at each image."""
+    left, right = log.calibrations()
+    if left is None or right is None:
+        raise ReconstructionError(f"{log.path} has no stereo calibration (CameraInfo)", hint="check the camera_info topics")
+    tf = log.tf_tree()
+    body_from_left = tf.lookup(log.options.body_frame, left.frame_id)
+    body_from_right = tf.lookup(log.options.body_frame, right.frame_id)
+    track = log.nav_track()
+    names, times, poses, measures, total, outside = [], [], [], [], 0, 0
+    total_pairs = sum(t.count for t in log.topics() if t.name == log.topic_for(Role.STEREO_LEFT))
+    with progress("reading stereo pairs", total=total_pairs) as advance:
+        for frame in log.stereo(start=config.start, stop=config.stop):
+            total += 1
+            advance(1)
+            if not track.covered(np.array([frame.t]))[0]:
+                outside += 1
+                continue
+            cams = camera_poses(track, body_from_left, np.array([frame.t]), left)
+            pose = np.eye(4)
+            pose[:3, :3], pose[:3, 3] = cams.rotations[0], cams.centres[0]
+            if region is not None and not _in_region(pose, left, *region, config.max_depth + config.region_margin):
+                outside += 1
+                continue
+            name = f"{len(names):06d}.jpg"
+            lft = correct(frame.left, config.clahe_clip) if config.correct else frame.left
+            rgt = correct(frame.right, config.clahe_clip) if config.correct else frame.right
+            _write(root / "left" / name, lft)
+            _write(root / "right" / name, rgt)
+            measures.append(sharpness(frame.left))
+            names.append(name)
+            times.append(frame.t)
+            poses.append(pose)
+    if not names:
+        raise ReconstructionError(f"no stereo pair of {log.path} is selected ({total} offered, {outside} outside the "
+                                  "time window, region or navigation)", hint="widen --start/--stop or check --object")
+    keep, dropped = _drop_poor(root, names, measures, True, config)
+    dropped["outside_selection"] = outside
+    poses_arr = np.array(poses)[keep]
+    return ImageSet(root, [names[i] for i in keep], True, left, right,
+                    np.linalg.inv(body_from_right) @ body_from_left, poses_arr[:, :3, 3], np.array(times)[keep],
+                    poses_arr, body_from_left, total, dropped)
+
+
+def _calibration(path: Path) -> tuple[CameraCalibration, np.ndarray | None]:
+    """calibration.yaml: width, height, K (9 numbers), D (optional), right_from_left (16 numbers) or baseline (m)."""
+    data = read_yaml(path, what="calibration", error=ReconstructionError, hint="see docs/reconstruct.md")
+    try:
+        K = np.asarray(data["K"], float).reshape(3, 3)
+        D = np.asarray(data.get("D", [0, 0, 0, 0, 0]), float)
+        cal = CameraCalibration(int(data["width"]), int(data["height"]), K, D, np.eye(3), np.hstack([K, np.zeros((3, 1))]),
+                                "plumb_bob", "camera")
+        rfl = None
+        if "right_from_left" in data:
+            rfl = np.asarray(data["right_from_left"], float).reshape(4, 4)
+        elif "baseline" in data:
+            rfl = np.eye(4)
+            rfl[0, 3] = -float(data["baseline"])
+    except (KeyError, TypeError, ValueError) as err:
+        raise ReconstructionError(f"{path}: invalid calibration ({err})", hint="see docs/reconstruct.md") from None
+    return cal, rfl
+
+
+def from_folder(folder: Path, root: Path, config: ReconstructConfig) -> ImageSet:
+    """A folder of images: left/ and right/ with the same names (stereo), or images directly in it (mono); an
+    optional calibration.yaml and poses.csv (name, x, y, z: camera centre priors in a world frame, m)."""
+    stereo = (folder / "left").is_dir() and (folder / "right").is_dir()
+    src = folder / "left" if stereo else folder
+    files = sorted(p for p in src.iterdir() if p.suffix.lower() in IMAGE_EXTENSIONS)
+    if stereo:
+        files = [p for p in files if (folder / "right" / p.name).exists()]
+    if len(files) < 3:
+        raise ReconstructionError(f"{folder} holds {len(files)} usable images", hint="give at least 3 images (jpg, png, tif)")
+    cal, rfl = _calibration(folder / "calibration.yaml") if (folder / "calibration.yaml").exists() else (None, None)
+    priors_by_name = {}
+    if (folder / "poses.csv").exists():
+        with (folder / "poses.csv").open() as fh:
+            for row in csv.DictReader(fh):
+                try:
+                    priors_by_name[row["name"]] = [float(row["x"]), float(row["y"]), float(row["z"])]
+                except (KeyError, ValueError) as err:
+                    raise ReconstructionError(f"{folder / 'poses.csv'}: bad row {row} ({err})",
+                                              hint="columns: name, x, y, z") from None
+    names, measures = [], []
+    for p in files:
+        imgs = {"left": cv2.imread(str(p))}
+        if stereo:
+            imgs["right"] = cv2.imread(str(folder / "right" / p.name))
+        if any(v is None for v in imgs.values()):
+            raise ReconstructionError(f"cannot read image {p}", hint="check the file")
+        name = p.stem + ".jpg"
+        for side, img in imgs.items():
+            _write(root / side / name, correct(img, config.clahe_clip) if config.correct else img)
+        measures.append(sharpness(imgs["left"]))
+        names.append((name, p.name))
+    keep, dropped = _drop_poor(root, [n for n, _ in names], measures, stereo, config)
+    kept = [names[i] for i in keep]
+    priors = np.array([priors_by_name[o] for _, o in kept]) if priors_by_name and all(o in priors_by_name for _, o in kept) else None
+    return ImageSet(root, [n for n, _ in kept], stereo, cal, cal if stereo else None, rfl if stereo else None, priors, None,
+                    None, None, len(files), dropped)

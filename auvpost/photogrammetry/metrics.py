@@ -1,0 +1,71 @@
+"""Accuracy of a model against the truth, Tanks-and-Temples style: the model registered to the truth (similarity
+from the camera centres, refined by ICP), precision / recall / F-score at distance thresholds, DTU-style median
+accuracy and completeness — against the surfaces the cameras could see."""
+
+from __future__ import annotations
+
+import numpy as np
+import open3d as o3d
+from scipy.spatial import cKDTree
+
+from auvpost.geometry import project_to_camera
+
+TAUS = (0.01, 0.02, 0.05)
+SAMPLE_SPACING = 0.01  # m between truth samples
+
+
+def sample(mesh: o3d.geometry.TriangleMesh, count: int) -> np.ndarray:
+    """Uniform surface samples, the same ones every run."""
+    o3d.utility.random.seed(0)
+    return np.asarray(mesh.sample_points_uniformly(number_of_points=count).points)
+
+
+def _count(mesh: o3d.geometry.TriangleMesh) -> int:
+    return int(min(2_000_000, max(1000, mesh.get_surface_area() / SAMPLE_SPACING ** 2)))
+
+
+def visible_samples(truth: o3d.geometry.TriangleMesh, poses: list[np.ndarray], cal, max_depth: float,
+                    box: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray:
+    """Points of the truth surface (in the box) that some image sees unoccluded within max_depth."""
+    if box is not None:
+        truth = truth.crop(o3d.geometry.AxisAlignedBoundingBox(*box))
+    pts = sample(truth, _count(truth))
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(truth))
+    seen = np.zeros(len(pts), bool)
+    for pose in poses:
+        c = pose[:3, 3]
+        v, dist, z, u, w = project_to_camera(pts, pose, cal.K)
+        cand = ~seen & (z > 0) & (u >= 0) & (u < cal.width) & (w >= 0) & (w < cal.height) & (dist <= max_depth)
+        idx = np.flatnonzero(cand)
+        if len(idx) == 0:
+            continue
+        rays = np.hstack([np.broadcast_to(c, (len(idx), 3)), v[idx] / dist[idx, None]]).astype(np.float32)
+        hit = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
+        seen[idx[hit >= dist[idx] - 0.005]] = True
+    return pts[seen]
+
+
+def refine_registration(model_pts: np.ndarray, truth_pts: np.ndarray, max_distance: float = 0.05) -> np.ndarray:
+    """Rigid ICP (point to point) of the model onto the truth; 4 × 4."""
+    src = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(model_pts))
+    dst = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(truth_pts))
+    result = o3d.pipelines.registration.registration_icp(
+        src, dst, max_distance, np.eye(4), o3d.pipelines.registration.TransformationEstimationPointToPoint(),
+        o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=50))
+    return np.asarray(result.transformation)
+
+
+def evaluate(model: o3d.geometry.TriangleMesh, truth_pts: np.ndarray) -> dict:
+    """Distances both ways between the model's surface samples and the visible truth samples."""
+    mp = sample(model, _count(model))
+    acc, _ = cKDTree(truth_pts).query(mp, k=1)
+    comp, _ = cKDTree(mp).query(truth_pts, k=1)
+    out = {"accuracy_median_m": float(np.median(acc)), "completeness_median_m": float(np.median(comp)),
+           "precision": {}, "recall": {}, "fscore": {}}
+    for tau in TAUS:
+        p, r = float((acc < tau).mean()), float((comp < tau).mean())
+        key = f"{tau:g}"
+        out["precision"][key], out["recall"][key] = round(p, 4), round(r, 4)
+        out["fscore"][key] = round(2 * p * r / (p + r), 4) if p + r > 0 else 0.0
+    return out

@@ -1,0 +1,116 @@
+"""Structure from motion with pycolmap: SIFT, sequential + spatial matching, the stereo pair as a rig with its
+fixed baseline (metric scale), navigation position priors (the model comes out in the dive's world frame)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pycolmap
+
+from auvpost.photogrammetry.config import ReconstructConfig
+from auvpost.photogrammetry.errors import ReconstructionError
+from auvpost.photogrammetry.images import ImageSet
+
+
+@dataclass
+class SparseModel:
+    reconstruction: pycolmap.Reconstruction
+    world_from_left: dict[str, np.ndarray]  # image name → 4 × 4 pose of the left camera (registered images)
+    registered: int  # images (left and right) registered
+    images: int
+    seconds: dict[str, float]
+    metric: bool  # scale from a rig baseline or priors; False: arbitrary
+
+
+def _camera(cal) -> pycolmap.Camera:
+    k, d = cal.K, np.resize(np.asarray(cal.D, float), 4) if len(cal.D) else np.zeros(4)
+    return pycolmap.Camera(model="OPENCV", width=cal.width, height=cal.height,
+                           params=[k[0, 0], k[1, 1], k[0, 2], k[1, 2], d[0], d[1], d[2], d[3]])
+
+
+def run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_priors: bool = True) -> SparseModel:
+    """Extract, match and map; returns the largest model."""
+    db = work / "database.db"
+    db.unlink(missing_ok=True)
+    seconds: dict[str, float] = {}
+    reader = pycolmap.ImageReaderOptions()
+    known = images.left is not None
+    if known:
+        reader.camera_model = "OPENCV"
+        reader.camera_params = ",".join(str(v) for v in _camera(images.left).params)
+    extraction = pycolmap.FeatureExtractionOptions()
+    extraction.num_threads = -1
+    names = [f"left/{n}" for n in images.names] + ([f"right/{n}" for n in images.names] if images.stereo else [])
+    t0 = time.perf_counter()
+    pycolmap.extract_features(db, images.root, image_names=names, camera_mode=pycolmap.CameraMode.PER_FOLDER,
+                              reader_options=reader, extraction_options=extraction)
+    seconds["extract"] = time.perf_counter() - t0
+    priors = images.priors if use_priors else None
+    with pycolmap.Database.open(db) as database:
+        if images.stereo and images.right_from_left is not None:
+            rig = pycolmap.RigConfig()
+            ref, other = pycolmap.RigConfigCamera(), pycolmap.RigConfigCamera()
+            ref.ref_sensor, ref.image_prefix = True, "left/"
+            other.ref_sensor, other.image_prefix = False, "right/"
+            rfl = images.right_from_left
+            other.cam_from_rig = pycolmap.Rigid3d(pycolmap.Rotation3d(rfl[:3, :3]), rfl[:3, 3])
+            if images.right is not None:
+                other.camera = _camera(images.right)
+            rig.cameras = [ref, other]
+            pycolmap.apply_rig_config([rig], database)
+        if priors is not None:
+            by_name = {im.name: im for im in database.read_all_images()}
+            cov = np.eye(3) * config.prior_sigma ** 2
+            for n, c in zip(images.names, priors):
+                im = by_name[f"left/{n}"]
+                database.write_pose_prior(pycolmap.PosePrior(corr_data_id=im.data_id, position=np.asarray(c, float),
+                                                             position_covariance=cov,
+                                                             coordinate_system=pycolmap.PosePriorCoordinateSystem.CARTESIAN))
+    t0 = time.perf_counter()
+    seq = pycolmap.SequentialPairingOptions()
+    seq.overlap = config.sequential_overlap
+    pycolmap.match_sequential(db, pairing_options=seq)
+    if priors is not None and config.spatial_neighbors > 0:
+        spatial = pycolmap.SpatialPairingOptions()
+        spatial.max_num_neighbors, spatial.max_distance, spatial.ignore_z = config.spatial_neighbors, config.spatial_max_distance, False
+        pycolmap.match_spatial(db, pairing_options=spatial)
+    seconds["match"] = time.perf_counter() - t0
+    opts = pycolmap.IncrementalPipelineOptions()
+    opts.num_threads = -1
+    opts.random_seed = 0
+    opts.ba_refine_sensor_from_rig = False
+    if known:
+        opts.ba_refine_focal_length = opts.ba_refine_principal_point = opts.ba_refine_extra_params = False
+    if priors is not None:
+        opts.use_prior_position = True
+    t0 = time.perf_counter()
+    (work / "sparse").mkdir(exist_ok=True)
+    models = pycolmap.incremental_mapping(db, images.root, work / "sparse", opts)
+    seconds["map"] = time.perf_counter() - t0
+    if not models:
+        raise ReconstructionError("SfM registered no images", hint="check the overlap of the images and their texture")
+    rec = max(models.values(), key=lambda r: r.num_reg_images())
+    poses = {}
+    for im in rec.images.values():
+        if im.has_pose and im.name.startswith("left/"):
+            cam_from_world = im.cam_from_world().matrix() if callable(im.cam_from_world) else im.cam_from_world.matrix()
+            m = np.eye(4)
+            m[:3, :4] = cam_from_world
+            poses[im.name[5:]] = np.linalg.inv(m)
+    return SparseModel(rec, poses, rec.num_reg_images(), len(names), seconds,
+                       metric=images.right_from_left is not None or priors is not None)
+
+
+def similarity(src: np.ndarray, dst: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """Umeyama: (s, R, t) minimising Σ ||dst − (s R src + t)||²."""
+    ms, md = src.mean(0), dst.mean(0)
+    x, y = src - ms, dst - md
+    u, sig, vt = np.linalg.svd(y.T @ x / len(src))
+    d = np.eye(3)
+    d[2, 2] = np.sign(np.linalg.det(u @ vt))
+    r = u @ d @ vt
+    s = float(np.trace(np.diag(sig) @ d) / (x ** 2).sum(1).mean())
+    return s, r, md - s * r @ ms
