@@ -27,6 +27,7 @@ from auvpost.planning.coverage import camera_poses
 from auvpost.sim.navigation import load_trajectory
 
 STEP = "reconstruct"
+EVAL_MARGIN = 0.5  # m around the true objects' boxes: the region the accuracy is measured in
 
 
 def _region(object_id: str, objects: Path | None, ws: Workspace) -> tuple[np.ndarray, np.ndarray]:
@@ -115,6 +116,20 @@ def run(source: Path, ws: Workspace, config: Config, *, objects: Path | None = N
     return ws.run_step(STEP, inputs=inputs, config=cfg, build=build, force=force)
 
 
+def _truth_objects_box(truth: Path, margin: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """The box around the true objects (truth/objects.json), grown by margin: the model of the object is measured
+    there, the seabed around it included."""
+    path = truth / "objects.json"
+    if not path.exists():
+        return None
+    objs = json.loads(path.read_text())["objects"]
+    if not objs:
+        return None
+    lo = np.min([o["bbox_min"] for o in objs], axis=0) - margin
+    hi = np.max([o["bbox_max"] for o in objs], axis=0) + margin
+    return lo, hi
+
+
 def _fresh(path: Path) -> Path:
     path.mkdir(parents=True, exist_ok=True)
     return path
@@ -173,8 +188,12 @@ def _scale_and_accuracy(images: ImageSet, sparse, mesh, truth: Path | None, box,
     poses = [align @ sparse.world_from_left[n] for n in names]
     poses = [np.block([[p[:3, :3] / s, p[:3, 3:4]], [np.zeros((1, 3)), np.ones((1, 1))]]) for p in poses]
     scene = o3d.io.read_triangle_mesh(str(Path(truth) / "scene.ply"))
-    eval_box = box if box is not None else (np.asarray(registered.get_min_bound()), np.asarray(registered.get_max_bound()))
+    eval_box = box if box is not None else _truth_objects_box(Path(truth), EVAL_MARGIN)
+    if eval_box is None:
+        eval_box = (np.asarray(registered.get_min_bound()), np.asarray(registered.get_max_bound()))
     truth_pts = metrics.visible_samples(scene, poses, images.left, max_depth, eval_box)
     sample = metrics.sample(registered, 200_000)
     registered.transform(metrics.refine_registration(sample, truth_pts))
-    return {**out, **metrics.evaluate(registered, truth_pts), "truth_samples": int(len(truth_pts))}
+    registered = registered.crop(o3d.geometry.AxisAlignedBoundingBox(*eval_box))
+    return {**out, **metrics.evaluate(registered, truth_pts), "truth_samples": int(len(truth_pts)),
+            "evaluation_box": [np.round(eval_box[0], 3).tolist(), np.round(eval_box[1], 3).tolist()]}

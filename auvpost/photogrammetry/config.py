@@ -12,6 +12,7 @@ class ReconstructConfig:
     object: str | None = None  # keep the images that see this object (id in objects.yaml or a map detection)
     region_margin: float = 1.0  # m around the object's box for the image selection
     blur_ratio: float = 0.35  # drop an image whose sharpness (variance of the Laplacian) is below this × the median
+    # of the 9 images around it in time
     empty_std: float = 4.0  # drop an image whose grey-level σ is below this (nothing in view)
     correct: bool = True  # grey-world + CLAHE for matching and texture
     clahe_clip: float = 2.0

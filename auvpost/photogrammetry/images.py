@@ -19,6 +19,7 @@ from auvpost.planning.coverage import camera_poses
 from auvpost.progress import progress
 
 IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".tif", ".tiff")
+BLUR_WINDOW = 9  # images around each one that its sharpness is compared with
 
 
 @dataclass
@@ -64,7 +65,11 @@ def _drop_poor(root: Path, names: list[str], measures: list[tuple[float, float]]
     sharp = np.array([m[0] for m in measures])
     grey = np.array([m[1] for m in measures])
     empty = grey < config.empty_std
-    blurred = ~empty & (sharp < config.blur_ratio * np.median(sharp[~empty])) if (~empty).any() else np.zeros_like(empty)
+    # sharpness depends on what is in view: compare each image with its neighbours in time, not with the dive
+    half = BLUR_WINDOW // 2
+    local = np.array([np.median(sharp[max(0, i - half):i + half + 1][~empty[max(0, i - half):i + half + 1]])
+                      if (~empty[max(0, i - half):i + half + 1]).any() else 0.0 for i in range(len(sharp))])
+    blurred = ~empty & (sharp < config.blur_ratio * local)
     for i in np.flatnonzero(empty | blurred):
         for side in ("left", "right") if stereo else ("left",):
             (root / side / names[i]).unlink(missing_ok=True)
