@@ -28,6 +28,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_map.py
 	$(BIN)/python benchmarks/bench_reference.py
 	$(BIN)/python benchmarks/bench_nbv.py
+	$(BIN)/python benchmarks/bench_reconstruct.py
 
 clean-venv:
 	rm -rf $(VENV)

@@ -16,6 +16,7 @@ from auvpost.io.bag import DiveLog, find_log
 from auvpost.io.dive import DiveInput
 from auvpost.io.errors import IngestError
 from auvpost.io.objects import load_objects
+from auvpost.io.records import CameraCalibration
 from auvpost.io.workspace import StepResult, Workspace, write_json, write_text
 from auvpost.photogrammetry import metrics
 from auvpost.photogrammetry.dense import clean, fuse_stereo, mesh_from_points
@@ -137,8 +138,6 @@ def _fresh(path: Path) -> Path:
 
 def _calibration_of(sparse):
     """The first camera of the model as a CameraCalibration (mono folders without calibration)."""
-    from auvpost.io.records import CameraCalibration
-
     cam = next(iter(sparse.reconstruction.cameras.values()))
     K = cam.calibration_matrix()
     return CameraCalibration(cam.width, cam.height, K, np.zeros(5), np.eye(3), np.hstack([K, np.zeros((3, 1))]),

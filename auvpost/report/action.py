@@ -19,7 +19,7 @@ from auvpost.report.config import ReportConfig
 from auvpost.report.errors import ReportError
 
 STEP = "report"
-STEPS = ("ingest", "map", "plan/coverage")
+STEPS = ("ingest", "map", "reconstruct", "plan/coverage")
 
 
 def _load_json(path: Path) -> dict | None:
@@ -53,6 +53,8 @@ def _slices(map_dir: Path, summary: dict, count: int):
     return out
 
 
+MODEL_KEYS = ("images_selected", "images_registered", "scale_error", "scale_reference", "camera_position_rmse_m",
+              "accuracy_median_m", "completeness_median_m", "triangles", "seconds")
 PLAN_KEYS = ("kind", "length_m", "duration_s", "min_clearance_m")
 
 
@@ -112,6 +114,9 @@ def dive_section(ws: Workspace, cfg: ReportConfig) -> dict:
         section["figures"]["information"] = figures.grid(_grid(map_dir / "information.tif"), extent, "information I = B * G",
                                                          "I", detections, cfg.dpi)
         section["figures"]["occupancy slices"] = figures.occupancy_slices(_slices(map_dir, summary, cfg.occupancy_slices), cfg.dpi)
+    model = _load_json(ws.step_dir("reconstruct") / "metrics.json")
+    if model:
+        section["model"] = {k: model.get(k) for k in MODEL_KEYS} | {f"F@{k} m": v for k, v in model.get("fscore", {}).items()}
     coverage = _load_json(ws.step_dir("plan/coverage") / "coverage.json")
     if coverage:
         section["coverage"] = {oid: {k: v for k, v in c.items() if k != "gaps"} | {"gaps": len(c["gaps"]),
@@ -176,6 +181,8 @@ def render_html(sections: list[dict]) -> str:
                                 [[d["id"], d["centroid"], d["height"], d["area"], d["score"], d["matched_object"]]
                                  for d in s["detections"]]))
         parts += [_img(png, name) for name, png in s["figures"].items()]
+        if "model" in s:
+            parts.append("<h3>3D model (reconstruct/model.glb)</h3>" + _table(list(s["model"]), [list(s["model"].values())]))
         if "coverage" in s:
             parts.append("<h3>Coverage audit</h3>" + _table(
                 ["object", "surface m²", "images", "camera seen", "≥ min views", "sonar confirmed", "gaps", "largest gap m²"],

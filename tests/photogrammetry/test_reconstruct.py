@@ -6,6 +6,7 @@ import csv
 import json
 import shutil
 
+import cv2
 import numpy as np
 import open3d as o3d
 import pytest
@@ -64,8 +65,6 @@ def test_a_folder_of_images_without_navigation(tmp_path):
     folder.mkdir()
     with DiveLog(SAMPLE / "dive.mcap") as log:
         for i, frame in enumerate(log.stereo(start=150, stop=162)):
-            import cv2
-
             cv2.imwrite(str(folder / f"img_{i:03d}.png"), frame.left)
     result = run_cli("reconstruct", folder, "--out", tmp_path / "ws")
     assert result.exit_code == 0, result.stderr
