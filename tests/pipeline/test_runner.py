@@ -45,8 +45,9 @@ def test_validation_reports_every_problem(tmp_path):
     corrupt = tmp_path / "corrupt.yaml"
     corrupt.write_text("stages: [unclosed\n")
     assert_clean_error(run_cli("run", corrupt, "--validate"), "not valid YAML")
-    ok = run_cli("run", REPO / "pipelines" / "inspection.yaml", "--validate")
-    assert ok.exit_code == 0 and "valid" in ok.stdout
+    for pipe in sorted((REPO / "pipelines").glob("*.yaml")):
+        ok = run_cli("run", pipe, "--validate")
+        assert ok.exit_code == 0 and "valid" in ok.stdout, (pipe, ok.stderr)
     assert_clean_error(run_cli("run", REPO / "pipelines" / "survey.yaml", tmp_path / "no_dive", "--out", tmp_path / "o"),
                        "does not exist")
     assert_clean_error(run_cli("run", REPO / "pipelines" / "survey.yaml", SAMPLE, "--out", tmp_path / "o",
