@@ -18,9 +18,9 @@ from auvpost.io.workspace import StepResult, Workspace, write_json
 from auvpost.mapping.terrain import information_map
 from auvpost.planning.check import CheckReport, check_mission
 from auvpost.planning.config import PlanConfig
-from auvpost.planning.coverage import audit_object, dive_cameras
+from auvpost.planning.coverage import OccupiedVoxels, audit_object, dive_cameras
 from auvpost.planning.dubins import route
-from auvpost.planning.environment import Environment
+from auvpost.planning.environment import Environment, workspace_map
 from auvpost.planning.errors import PlanningError
 from auvpost.planning.mission import Action, Mission, MissionElement, Motion, load_mission, write_mission
 from auvpost.planning.photo import plan_photo
@@ -72,7 +72,7 @@ def run_survey(ws: Workspace, config: Config, *, polygon: Polygon, forbidden: li
     inputs = _map_inputs(ws) if has_map else {}
 
     def build(out: Path) -> None:
-        env = Environment.from_workspace(ws, forbidden) if has_map else Environment("map", 0.1, np.zeros((0, 3)), None, forbidden)
+        env = Environment.from_workspace(ws, forbidden) if has_map else Environment.empty(forbidden)
         if pc.survey.depth is not None:
             z = -pc.survey.depth
         else:
@@ -176,7 +176,7 @@ def run_tour(ws: Workspace, config: Config, *, objects: Path, start: np.ndarray,
         if not visits:
             raise PlanningError(f"{objects} has no object with a CP set", hint="see docs/objects.md")
         order, exact = order_visits(visits, start, finish)
-        env = Environment.from_workspace(ws) if has_map else Environment("map", 0.1, np.zeros((0, 3)), None)
+        env = Environment.from_workspace(ws) if has_map else Environment.empty()
         tops = {m.id: float(np.max(m.to_world(np.array([p for s in m.cp_sets.values() for p in s.values()]))[:, 2]))
                 for m in models}
         elements, here = [], (np.array([start[0], start[1], start[2] if len(start) > 2 else -pc.vehicle.min_depth]), 0.0)
@@ -203,17 +203,18 @@ def run_coverage(dive: DiveInput, ws: Workspace, config: Config, *, force: bool 
 
     def build(out: Path) -> None:
         t0 = time.perf_counter()
-        env = Environment.from_workspace(ws)
+        vm, frame = workspace_map(ws)
+        occupied = OccupiedVoxels.of(vm)
         with DiveLog(dive.log, options=config.ingest) as log:
             cams = dive_cameras(log)
         dets = json.loads((ws.step_dir("map") / "detections.json").read_text())["detections"]
         result = {}
         with progress("coverage audit", total=len(dets)) as advance:
             for d in dets:
-                stats, _, _ = audit_object(env.voxels, cams, np.array(d["bbox_min"]), np.array(d["bbox_max"]), config.plan)
+                stats, _, _ = audit_object(occupied, cams, np.array(d["bbox_min"]), np.array(d["bbox_max"]), config.plan)
                 result[d["matched_object"] or d["id"]] = stats
                 advance(1)
-        write_json(out / "coverage.json", {"frame": env.frame, "objects": result, "seconds": round(time.perf_counter() - t0, 3)})
+        write_json(out / "coverage.json", {"frame": frame, "objects": result, "seconds": round(time.perf_counter() - t0, 3)})
 
     return ws.run_step("plan/coverage", inputs=inputs, config=_cfg(config, ingest=as_dict(config.ingest)), build=build,
                        force=force)

@@ -45,18 +45,34 @@ class Surface:
     probability: np.ndarray  # (N,)
 
 
-def object_surface(vm: VoxelMap, bbox_min: np.ndarray, bbox_max: np.ndarray, margin: float) -> Surface:
+@dataclass
+class OccupiedVoxels:
+    """The map's occupied voxels, read from the map once for every object of an audit."""
+
+    ijk: np.ndarray  # (N, 3) voxel indices
+    logodds: np.ndarray  # (N,)
+    resolution: float
+
+    @classmethod
+    def of(cls, vm: VoxelMap) -> OccupiedVoxels:
+        ijk, lo = vm.known_voxels()
+        occ = lo > logodds(SURFACE_P)
+        return cls(ijk[occ], lo[occ], vm.resolution)
+
+    def centers(self) -> np.ndarray:
+        return (self.ijk + 0.5) * self.resolution
+
+
+def object_surface(occupied: OccupiedVoxels, bbox_min: np.ndarray, bbox_max: np.ndarray, margin: float) -> Surface:
     """Occupied voxels within the object's box (grown by margin horizontally), above its base (no seabed)."""
-    ijk, lo = vm.known_voxels()
-    occ = lo > logodds(SURFACE_P)
-    c = vm.centers(ijk)
+    c = occupied.centers()
     lo_xy, hi_xy = bbox_min[:2] - margin, bbox_max[:2] + margin
-    base = bbox_min[2] + 2 * vm.resolution
-    keep = occ & np.all((c[:, :2] >= lo_xy) & (c[:, :2] <= hi_xy), axis=1) & (c[:, 2] >= base) & (c[:, 2] <= bbox_max[2] + margin)
+    base = bbox_min[2] + 2 * occupied.resolution
+    keep = np.all((c[:, :2] >= lo_xy) & (c[:, :2] <= hi_xy), axis=1) & (c[:, 2] >= base) & (c[:, 2] <= bbox_max[2] + margin)
     pts = c[keep]
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
     pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(knn=16))
-    return Surface(pts, ijk[keep], np.asarray(pcd.normals), 1.0 / (1.0 + np.exp(-lo[keep])))
+    return Surface(pts, occupied.ijk[keep], np.asarray(pcd.normals), 1.0 / (1.0 + np.exp(-occupied.logodds[keep])))
 
 
 def dive_cameras(log) -> Cameras:
@@ -87,10 +103,8 @@ class Occupancy:
     resolution: float
 
     @classmethod
-    def around(cls, vm: VoxelMap, lo: np.ndarray, hi: np.ndarray) -> Occupancy:
-        ijk, lo_odds = vm.known_voxels()
-        ijk = ijk[lo_odds > logodds(SURFACE_P)]
-        res = vm.resolution
+    def around(cls, occupied: OccupiedVoxels, lo: np.ndarray, hi: np.ndarray) -> Occupancy:
+        ijk, res = occupied.ijk, occupied.resolution
         i0 = np.floor(lo / res).astype(np.int64)
         i1 = np.ceil(hi / res).astype(np.int64)
         grid = np.zeros(tuple(i1 - i0 + 1), bool)
@@ -186,19 +200,21 @@ def gap_regions(surface: Surface, covered: np.ndarray, resolution: float) -> lis
     return out
 
 
-def audit_object(vm: VoxelMap, cams: Cameras, bbox_min: np.ndarray, bbox_max: np.ndarray, config: PlanConfig) -> tuple[dict, Surface, np.ndarray]:
+def audit_object(occupied: OccupiedVoxels, cams: Cameras, bbox_min: np.ndarray, bbox_max: np.ndarray,
+                 config: PlanConfig) -> tuple[dict, Surface, np.ndarray]:
     """(statistics, surface, view count per surface point) of one object."""
     ac = config.audit
-    surface = object_surface(vm, bbox_min, bbox_max, ac.margin)
+    res = occupied.resolution
+    surface = object_surface(occupied, bbox_min, bbox_max, ac.margin)
     reach = config.sensors.camera_max_range
     lo = np.minimum(bbox_min - ac.margin, bbox_min - reach)
     hi = np.maximum(bbox_max + ac.margin, bbox_max + reach)
-    counts = view_counts(surface, cams, Occupancy.around(vm, lo, hi), config)
+    counts = view_counts(surface, cams, Occupancy.around(occupied, lo, hi), config)
     enough = counts >= ac.min_views
-    gaps = gap_regions(surface, enough, vm.resolution)
+    gaps = gap_regions(surface, enough, res)
     n = max(len(counts), 1)
     stats = {
-        "surface_points": int(len(counts)), "surface_area_m2": round(len(counts) * vm.resolution ** 2, 2),
+        "surface_points": int(len(counts)), "surface_area_m2": round(len(counts) * res ** 2, 2),
         "images": int(len(cams.centres)),
         "camera_seen": round(float((counts >= 1).sum() / n), 4),
         "camera_seen_min_views": round(float(enough.sum() / n), 4), "min_views": ac.min_views,

@@ -22,6 +22,17 @@ OCCUPIED_P = 0.5  # P above which a voxel is an obstacle
 GROUND_P = 0.4  # τ of the elevation map (ALGORITHMS.md §2)
 
 
+def workspace_map(workspace: Workspace) -> tuple[VoxelMap, str]:
+    """(voxel map, frame) of a workspace's map step, or a PlanningError saying how to make one."""
+    path = workspace.step_dir("map") / "voxels.npz"
+    if not path.exists():
+        raise PlanningError(f"{workspace.root} has no map ({path} is missing)", hint="run `auvpost map DIVE --out WS` first")
+    try:
+        return load_map(path)
+    except MappingError as err:
+        raise PlanningError(str(err), hint=err.hint) from None
+
+
 @dataclass
 class Environment:
     frame: str
@@ -41,15 +52,12 @@ class Environment:
 
     @classmethod
     def from_workspace(cls, workspace: Workspace, forbidden: list[Polygon] | None = None) -> Environment:
-        path = workspace.step_dir("map") / "voxels.npz"
-        if not path.exists():
-            raise PlanningError(f"{workspace.root} has no map ({path} is missing)",
-                                hint="run `auvpost map DIVE --out WS` first")
-        try:
-            vm, frame = load_map(path)
-        except MappingError as err:
-            raise PlanningError(str(err), hint=err.hint) from None
-        return cls.from_map(vm, frame, forbidden)
+        return cls.from_map(*workspace_map(workspace), forbidden)
+
+    @classmethod
+    def empty(cls, forbidden: list[Polygon] | None = None) -> Environment:
+        """No map: only the forbidden zones, depth and turn radius can be checked."""
+        return cls("map", 0.1, np.zeros((0, 3)), None, list(forbidden or []))
 
     @property
     def tree(self) -> cKDTree | None:

@@ -12,7 +12,8 @@ from auvpost.config import Config
 from auvpost.io.bag import DiveLog
 from auvpost.io.records import Role
 from auvpost.mapping.store import load_map
-from auvpost.planning.coverage import SELF_OCCLUSION, Occupancy, audit_object, dive_cameras, view_counts
+from auvpost.planning.coverage import (SELF_OCCLUSION, Occupancy, OccupiedVoxels, audit_object, dive_cameras,
+                                       view_counts)
 from tests.conftest import SAMPLE
 from tests.helpers import run_cli
 
@@ -68,15 +69,15 @@ def audit_inputs(sample_ws):
     with DiveLog(SAMPLE / "dive.mcap") as log:
         cams = dive_cameras(log)
         images = sum(t.count for t in log.topics() if t.name == log.topic_for(Role.STEREO_LEFT))
-    return vm, np.array(det["bbox_min"]), np.array(det["bbox_max"]), cams, images
+    return OccupiedVoxels.of(vm), np.array(det["bbox_min"]), np.array(det["bbox_max"]), cams, images
 
 
 def test_audit_agrees_with_brute_force_visibility(audit_inputs):
     cfg = Config().plan
-    vm, bmin, bmax, cams, images = audit_inputs
-    stats, surface, counts = audit_object(vm, cams, bmin, bmax, cfg)
+    occupied, bmin, bmax, cams, images = audit_inputs
+    stats, surface, counts = audit_object(occupied, cams, bmin, bmax, cfg)
     reach = cfg.sensors.camera_max_range
-    occupancy = Occupancy.around(vm, np.minimum(bmin - cfg.audit.margin, bmin - reach), bmax + reach)
+    occupancy = Occupancy.around(occupied, np.minimum(bmin - cfg.audit.margin, bmin - reach), bmax + reach)
     brute = _brute_force_counts(surface.points, surface.normals, cams, occupancy, cfg)
     assert stats["surface_points"] > 1000 and stats["images"] == images
     seen, seen_brute = (counts >= 1).mean(), (brute >= 1).mean()
@@ -105,7 +106,7 @@ def test_coverage_command_and_photo_of_a_gap(sample_ws):
 def test_occlusion_matters(audit_inputs):
     """The same audit with nothing in the way counts more views: the occlusion test is exercised."""
     cfg = Config().plan
-    vm, bmin, bmax, cams, _ = audit_inputs
-    _, surface, counts = audit_object(vm, cams, bmin, bmax, cfg)
-    empty = Occupancy(np.zeros((1, 1, 1), bool), np.zeros(3), vm.resolution)
+    occupied, bmin, bmax, cams, _ = audit_inputs
+    _, surface, counts = audit_object(occupied, cams, bmin, bmax, cfg)
+    empty = Occupancy(np.zeros((1, 1, 1), bool), np.zeros(3), occupied.resolution)
     assert view_counts(surface, cams, empty, cfg).sum() > 1.1 * counts.sum()

@@ -34,7 +34,7 @@ def test_meander_covers_the_polygon_with_the_fewest_turns(shape, rotation):
     tracks = [e for e in m.elements if e.motion is Motion.TRACK]
     if shape != "L":  # a convex polygon: one track per line, as few lines as any direction gives
         assert len(tracks) == _fewest_tracks(poly, width, spacing)
-    env = Environment("map", 0.1, np.zeros((0, 3)), None)
+    env = Environment.empty()
     assert check_mission(m, env, cfg).ok
 
 
@@ -44,12 +44,12 @@ def test_tracks_avoid_a_forbidden_zone_and_still_cover_the_rest():
     poly = Polygon([(0, 0), (80, 0), (80, 60), (0, 60)])
     zone = Polygon([(30, 20), (45, 20), (45, 35), (30, 35)])
     m = plan_survey(poly, config=cfg, z=-30.0, start=np.array([-5.0, -5.0]), finish=np.array([85.0, 65.0]), forbidden=[zone])
-    env = Environment("map", 0.1, np.zeros((0, 3)), None, [zone])
+    env = Environment.empty([zone])
     report = check_mission(m, env, cfg)
     assert report.ok, report.violations
     # what the swaths miss is the ring the vehicle must keep clear for its safety distance and turns
     reach = zone.buffer(cfg.vehicle.safety_distance + 3 * cfg.vehicle.turn_radius + swath_width(cfg))
     assert survey_coverage(m, poly.difference(reach), [], swath_width(cfg)) >= 0.99
     # the validator is independent: the same tracks fail once the zone is bigger than the plan knew
-    bigger = Environment("map", 0.1, np.zeros((0, 3)), None, [zone.buffer(8.0)])
+    bigger = Environment.empty([zone.buffer(8.0)])
     assert "forbidden_zone" in check_mission(m, bigger, cfg).violations
