@@ -50,6 +50,7 @@ def guarded(fn):
 
 TopicOpt = Annotated[Optional[str], typer.Option(help="Override the topic found by message type.")]
 ConfigOpt = Annotated[Optional[Path], typer.Option("--config", help="YAML config overlaid on the defaults.")]
+ForceOpt = Annotated[bool, typer.Option("--force", help="Redo the step even if it is up to date.")]
 
 
 def _read_overrides(nav_topic, sonar_topic, left_topic, right_topic) -> dict:
@@ -136,7 +137,7 @@ def map_(
     objects: Annotated[Optional[Path], typer.Option(help="objects.yaml to match detections against.")] = None,
     static_pose: Annotated[Optional[str], typer.Option(help="Fixed sonar pose 'x y z qx qy qz qw' (tank, tripod).")] = None,
     nav_sigma: Annotated[Optional[float], typer.Option(help="σ (m) of the information map; default from the nav.")] = None,
-    force: Annotated[bool, typer.Option("--force", help="Redo the step even if it is up to date.")] = False,
+    force: ForceOpt = False,
     nav_topic: TopicOpt = None, sonar_topic: TopicOpt = None,
     config: ConfigOpt = None,
 ) -> None:
@@ -225,7 +226,7 @@ def run(
 def report(
     workspaces: Annotated[list[Path], typer.Argument(metavar="WS...", help="Workspaces of one or more dives.")],
     out: Annotated[Path, typer.Option("--out", help="Folder of the report (its report/ step).")],
-    force: Annotated[bool, typer.Option("--force", help="Redo the report even if it is up to date.")] = False,
+    force: ForceOpt = False,
     config: ConfigOpt = None,
 ) -> None:
     """One self-contained HTML report (and report.json) of one dive, or of a campaign of several."""
@@ -253,7 +254,7 @@ def reconstruct(
     objects: Annotated[Optional[Path], typer.Option(help="objects.yaml (default: the dive folder's).")] = None,
     truth: Annotated[Optional[Path], typer.Option(help="The dive's truth/ folder (default: found beside the log).")] = None,
     no_correction: Annotated[bool, typer.Option("--no-correction", help="No grey-world + CLAHE correction.")] = False,
-    force: Annotated[bool, typer.Option("--force", help="Redo the step even if it is up to date.")] = False,
+    force: ForceOpt = False,
     config: ConfigOpt = None,
 ) -> None:
     """A photogrammetric, textured 3D model: SfM (pycolmap), SGBM + TSDF, texture; accuracy when the truth is known."""
@@ -275,6 +276,8 @@ def reconstruct(
 
 plan_app = typer.Typer(no_args_is_help=True, help="Plan the follow-up dive, and audit the coverage of this one.")
 app.add_typer(plan_app, name="plan")
+ObjectOpt = Annotated[str, typer.Option("--object", help="The object (objects.yaml id or detection id).")]
+GapOpt = Annotated[Optional[str], typer.Option(help="Only this gap of `plan coverage` (e.g. gap_1).")]
 PointOpt = Annotated[Optional[str], typer.Option(help="'x,y' or 'x,y,z' in the map frame, m.")]
 ForbiddenOpt = Annotated[Optional[list[str]], typer.Option("--forbidden", help="A forbidden zone polygon (repeatable).")]
 
@@ -318,7 +321,7 @@ def plan_survey(
     altitude: Annotated[Optional[float], typer.Option(help="m above the seabed (sets the swath).")] = None,
     depth: Annotated[Optional[float], typer.Option(help="Constant survey depth, m (default: from the map).")] = None,
     overlap: Annotated[Optional[float], typer.Option(help="Share of the swath shared by neighbouring tracks.")] = None,
-    force: Annotated[bool, typer.Option("--force", help="Redo the plan even if it is up to date.")] = False,
+    force: ForceOpt = False,
     config: ConfigOpt = None,
 ) -> None:
     """Meander survey tracks over a polygon with the fewest turns, around forbidden zones."""
@@ -340,9 +343,9 @@ def plan_survey(
 @guarded
 def plan_photo(
     ws: Annotated[Path, typer.Argument(metavar="WS", help="Workspace with a map.")],
-    object_id: Annotated[str, typer.Option("--object", help="The object (objects.yaml id or detection id).")],
-    gap: Annotated[Optional[str], typer.Option(help="Photograph only this gap of `plan coverage` (e.g. gap_1).")] = None,
-    force: Annotated[bool, typer.Option("--force", help="Redo the plan even if it is up to date.")] = False,
+    object_id: ObjectOpt,
+    gap: GapOpt = None,
+    force: ForceOpt = False,
     config: ConfigOpt = None,
 ) -> None:
     """Information-biased RRT photo passes over an object, compared with a lawnmower."""
@@ -356,9 +359,9 @@ def plan_photo(
 @guarded
 def plan_scan(
     ws: Annotated[Path, typer.Argument(metavar="WS", help="Workspace with a map.")],
-    object_id: Annotated[str, typer.Option("--object", help="The object (objects.yaml id or detection id).")],
-    gap: Annotated[Optional[str], typer.Option(help="Scan only this gap of `plan coverage` (e.g. gap_1).")] = None,
-    force: Annotated[bool, typer.Option("--force", help="Redo the plan even if it is up to date.")] = False,
+    object_id: ObjectOpt,
+    gap: GapOpt = None,
+    force: ForceOpt = False,
     config: ConfigOpt = None,
 ) -> None:
     """Next-best-view scanning of a tall object (or of one coverage gap) on the voxel map."""
@@ -374,7 +377,7 @@ def plan_tour(
     ws: Annotated[Path, typer.Argument(metavar="WS", help="Workspace (its map, when there is one, checks the tour).")],
     objects: Annotated[Path, typer.Option(help="objects.yaml with the CP sets and targets.")],
     start: PointOpt = None, finish: PointOpt = None,
-    force: Annotated[bool, typer.Option("--force", help="Redo the plan even if it is up to date.")] = False,
+    force: ForceOpt = False,
     config: ConfigOpt = None,
 ) -> None:
     """The order of CP sets and targets over several objects: fewest transitions, then shortest."""
@@ -391,7 +394,7 @@ def plan_tour(
 def plan_coverage(
     dive: Annotated[Path, typer.Argument(metavar="INPUT", help="The dive folder or log.")],
     ws: Annotated[Path, typer.Argument(metavar="WS", help="Its workspace, with the map.")],
-    force: Annotated[bool, typer.Option("--force", help="Redo the audit even if it is up to date.")] = False,
+    force: ForceOpt = False,
     config: ConfigOpt = None,
 ) -> None:
     """Coverage audit of the logged dive: camera and sonar coverage of each object, and the gaps."""

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import yaml
 from scipy.spatial import cKDTree
 from shapely import contains_xy
 from shapely.geometry import Polygon
@@ -119,8 +120,6 @@ def load_polygon(text: str, what: str) -> Polygon:
     path = Path(text)
     try:
         if path.exists():
-            import yaml
-
             data = yaml.safe_load(path.read_text())
             if isinstance(data, dict) and "coordinates" in data:
                 data = data["coordinates"][0] if data.get("type") == "Polygon" else data["coordinates"]

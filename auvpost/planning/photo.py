@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
+from shapely import contains_xy
 from shapely.geometry import box
 
 from auvpost.mapping.terrain import Grid
@@ -68,8 +69,6 @@ class _Node:
 
 
 def _edge_ok(samples: np.ndarray, env: Environment, config: PlanConfig, region) -> bool:
-    from shapely import contains_xy
-
     if not contains_xy(region, samples[:, 0], samples[:, 1]).all():
         return False
     return bool((env.clearance(samples[:, :3]) >= config.vehicle.safety_distance).all())
