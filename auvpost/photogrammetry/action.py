@@ -77,7 +77,8 @@ def run(source: Path, ws: Workspace, config: Config, *, objects: Path | None = N
         else:
             images = from_folder(source, work / "images", rc)
         sparse = run_sfm(images, work, rc)
-        sparse.reconstruction.write(str(_fresh(out / "sparse")))
+        (out / "sparse").mkdir()
+        sparse.reconstruction.write(str(out / "sparse"))
         box = None
         if region is not None and rc.crop_to_object:
             box = (region[0] - rc.region_margin, region[1] + rc.region_margin)
@@ -129,11 +130,6 @@ def _truth_objects_box(truth: Path, margin: float) -> tuple[np.ndarray, np.ndarr
     lo = np.min([o["bbox_min"] for o in objs], axis=0) - margin
     hi = np.max([o["bbox_max"] for o in objs], axis=0) + margin
     return lo, hi
-
-
-def _fresh(path: Path) -> Path:
-    path.mkdir(parents=True, exist_ok=True)
-    return path
 
 
 def _calibration_of(sparse):
