@@ -18,6 +18,7 @@ from auvpost.io.bag import ReadOptions
 from auvpost.mapping.config import MapConfig
 from auvpost.photogrammetry.config import ReconstructConfig
 from auvpost.planning.config import PlanConfig
+from auvpost.referencing.config import ReferenceConfig
 from auvpost.report.config import ReportConfig
 from auvpost.sim.config import SimConfig
 
@@ -31,6 +32,7 @@ class Config:
     ingest: ReadOptions = field(default_factory=ReadOptions)  # how the log is read
     map: MapConfig = field(default_factory=MapConfig)  # occupancy, elevation, information maps, detection
     plan: PlanConfig = field(default_factory=PlanConfig)  # vehicle and sensor limits, the planners
+    reference: ReferenceConfig = field(default_factory=ReferenceConfig)  # stereo referencing, navigation audit
     reconstruct: ReconstructConfig = field(default_factory=ReconstructConfig)  # photogrammetry
     report: ReportConfig = field(default_factory=ReportConfig)  # the HTML report
     sim: SimConfig = field(default_factory=SimConfig)  # the dive simulator

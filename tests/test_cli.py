@@ -10,7 +10,7 @@ from tests.helpers import run_cli
 def test_help_lists_every_command():
     result = run_cli("--help")
     assert result.exit_code == 0
-    for command in ("info", "simulate", "map"):
+    for command in ("info", "simulate", "map", "reference", "reconstruct", "plan", "run", "report"):
         assert command in result.stdout
         sub = run_cli(command, "--help")
         assert sub.exit_code == 0 and "--" in sub.stdout

@@ -165,6 +165,40 @@ def map_(
 
 
 @app.command()
+@guarded
+def reference(
+    dive: Annotated[Path, typer.Argument(metavar="INPUT", help="A dive folder or a log.")],
+    out: Annotated[Path, typer.Option("--out", help="The workspace folder.")],
+    objects: Annotated[Optional[Path], typer.Option(help="objects.yaml with the CP models (default: the dive folder's).")] = None,
+    truth: Annotated[Optional[Path], typer.Option(help="The dive's truth/ folder (default: found beside the log).")] = None,
+    method: Annotated[Optional[str], typer.Option(help="clique (default) or exhaustive (the paper's search).")] = None,
+    refine_model: Annotated[Optional[Path], typer.Option("--refine-model", help="Write objects.yaml keeping only the reliably identified CPs.")] = None,
+    start: Annotated[Optional[float], typer.Option(help="First stereo pair (s, header stamp).")] = None,
+    stop: Annotated[Optional[float], typer.Option(help="Last stereo pair (s).")] = None,
+    force: ForceOpt = False,
+    config: ConfigOpt = None,
+) -> None:
+    """Stereo referencing to the objects' CP models, and the audit of the navigation against it."""
+    from auvpost.config import load_config
+    from auvpost.io.dive import DiveInput
+    from auvpost.io.workspace import Workspace
+    from auvpost.referencing.action import run as run_reference
+
+    options = {k: v for k, v in {"method": method, "start": start, "stop": stop}.items() if v is not None}
+    source = DiveInput.resolve(dive, objects=objects, truth=truth)
+    cfg = load_config(dive_dir=source.folder, config_file=config, overrides={"reference": options} if options else None)
+    result = run_reference(source, Workspace(out), cfg, refine_model=refine_model, force=force)
+    a = json.loads((result.directory / "audit.json").read_text())
+    state = "up to date, skipped" if result.skipped else f"{result.seconds:.1f} s"
+    nav = a["nav_error_m"]["median"] if a["nav_error_m"] else None
+    typer.echo(f"{result.directory} ({state}): {a['frames_referenced']}/{a['frames_with_model_in_view']} frames with a CP "
+               f"model in view referenced, navigation error median {nav} m"
+               + (f", wrong identifications {a['wrong_identifications']}" if "wrong_identifications" in a else ""))
+    if refine_model is not None:
+        typer.echo(f"refined model: {refine_model}")
+
+
+@app.command()
 def run(
     pipeline: Annotated[Path, typer.Argument(help="A pipeline file, e.g. pipelines/survey.yaml.")],
     dives: Annotated[Optional[list[Path]], typer.Argument(metavar="DIVE...", help="Dive folders or bare logs.")] = None,

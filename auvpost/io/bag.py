@@ -9,6 +9,7 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 from rosbags.highlevel import AnyReader
 
 from auvpost.io import decode
@@ -271,6 +272,15 @@ class DiveLog:
             if len(found) == len(set(wanted)):
                 break
         return found.get(left), found.get(right)
+
+    def stereo_rig(self) -> tuple[CameraCalibration, CameraCalibration, np.ndarray, np.ndarray]:
+        """The stereo pair's calibrations and mounts (body ← left camera, body ← right camera, 4 × 4, from TF)."""
+        left, right = self.calibrations()
+        if left is None or right is None:
+            raise IngestError(f"{self.path} has no stereo calibration (CameraInfo)", hint="check the camera_info topics")
+        tf = self.tf_tree()
+        body = self.options.body_frame
+        return left, right, tf.lookup(body, left.frame_id), tf.lookup(body, right.frame_id)
 
     def stereo(self, *, start: float | None = None, stop: float | None = None) -> Iterator[StereoFrame]:
         """Left/right images paired by header stamp within the tolerance; unpaired images are dropped."""

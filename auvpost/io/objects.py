@@ -29,6 +29,8 @@ class ObjectModel:
     position: np.ndarray  # a-priori, world, m
     orientation: np.ndarray  # x, y, z, w, object → world
     position_sigma: float  # m, horizontal 1-σ of the a-priori position
+    depth_sigma: float  # m, vertical 1-σ
+    yaw_sigma_deg: float  # 1-σ of the a-priori heading
     cp_sets: dict[str, dict[int, np.ndarray]]  # set id → CP number → object-frame point, m
     targets: list[Target] = field(default_factory=list)
     mesh: str | None = None
@@ -83,6 +85,7 @@ def load_objects(path: Path) -> list[ObjectModel]:
         models.append(ObjectModel(
             id=oid, type=str(item.get("type", "object")), position=_vector(item.get("position"), 3, f"{where}.position"),
             orientation=q / np.linalg.norm(q), position_sigma=float(item.get("position_sigma", 1.0)),
+            depth_sigma=float(item.get("depth_sigma", 0.5)), yaw_sigma_deg=float(item.get("yaw_sigma_deg", 5.0)),
             cp_sets=cp_sets, targets=targets, mesh=item.get("mesh"),
         ))
     return models

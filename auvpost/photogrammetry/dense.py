@@ -11,28 +11,15 @@ from auvpost.photogrammetry.config import ReconstructConfig
 from auvpost.photogrammetry.images import ImageSet
 from auvpost.photogrammetry.sfm import SparseModel
 from auvpost.progress import progress
+from auvpost.vision.stereo import Rectifier
 
 MIN_DEPTH_PIXELS = 2000  # fewer valid depths: the pair adds nothing
 
 
-def _rectification(images: ImageSet):
-    """Rectification maps from the CameraInfos (their R and P) or, for a folder, from cv2.stereoRectify."""
-    lc, rc = images.left, images.right
-    size = (lc.width, lc.height)
-    if np.allclose(rc.P[0, 3], 0.0):  # a folder's calibration: rectify from the rig
-        rfl = images.right_from_left
-        r1, r2, p1, p2, *_ = cv2.stereoRectify(lc.K, lc.D, rc.K, rc.D, size, rfl[:3, :3], rfl[:3, 3].reshape(3, 1), alpha=0)
-    else:
-        r1, r2, p1, p2 = lc.R, rc.R, lc.P, rc.P
-    maps = (cv2.initUndistortRectifyMap(lc.K, lc.D, r1, p1[:3, :3], size, cv2.CV_32FC1),
-            cv2.initUndistortRectifyMap(rc.K, rc.D, r2, p2[:3, :3], size, cv2.CV_32FC1))
-    baseline = -p2[0, 3] / p2[0, 0]
-    return maps, r1, p1[:3, :3], baseline
-
-
 def fuse_stereo(images: ImageSet, sparse: SparseModel, config: ReconstructConfig, world_align=None) -> o3d.geometry.TriangleMesh:
     """TSDF fusion of every registered pair's SGBM depth; world_align (4 × 4) maps the model into the output frame."""
-    (m1, m2), r_rect, k_rect, baseline = _rectification(images)
+    rect = Rectifier.from_calibrations(images.left, images.right, images.right_from_left)
+    r_rect, k_rect, baseline = rect.rect_from_left, rect.K, rect.baseline
     f = k_rect[0, 0]
     sgbm = cv2.StereoSGBM_create(minDisparity=0, numDisparities=config.sgbm_disparities, blockSize=config.sgbm_block,
                                  P1=8 * 3 * config.sgbm_block ** 2, P2=32 * 3 * config.sgbm_block ** 2,
@@ -48,8 +35,8 @@ def fuse_stereo(images: ImageSet, sparse: SparseModel, config: ReconstructConfig
     with progress("fusing stereo depth", total=len(names)) as advance:
         for name in names:
             advance(1)
-            left = cv2.remap(cv2.imread(str(images.root / "left" / name)), *m1, cv2.INTER_LINEAR)
-            right = cv2.remap(cv2.imread(str(images.root / "right" / name)), *m2, cv2.INTER_LINEAR)
+            left, right = rect.rectify(cv2.imread(str(images.root / "left" / name)),
+                                       cv2.imread(str(images.root / "right" / name)))
             disp = sgbm.compute(left, right).astype(np.float32) / 16.0
             depth = np.where(disp > 1.0, f * baseline / np.maximum(disp, 1e-6), 0.0).astype(np.float32)
             depth[depth > config.max_depth] = 0.0

@@ -78,12 +78,7 @@ def _drop_poor(root: Path, names: list[str], measures: list[tuple[float, float]]
 
 def from_dive(log, root: Path, config: ReconstructConfig, *, region: tuple[np.ndarray, np.ndarray] | None) -> ImageSet:
     """Stereo pairs of the log (streamed), with the left camera's navigation pose at each image."""
-    left, right = log.calibrations()
-    if left is None or right is None:
-        raise ReconstructionError(f"{log.path} has no stereo calibration (CameraInfo)", hint="check the camera_info topics")
-    tf = log.tf_tree()
-    body_from_left = tf.lookup(log.options.body_frame, left.frame_id)
-    body_from_right = tf.lookup(log.options.body_frame, right.frame_id)
+    left, right, body_from_left, body_from_right = log.stereo_rig()
     track = log.nav_track()
     names, times, poses, measures, total, outside = [], [], [], [], 0, 0
     total_pairs = sum(t.count for t in log.topics() if t.name == log.topic_for(Role.STEREO_LEFT))

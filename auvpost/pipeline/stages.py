@@ -59,6 +59,11 @@ def run_photo_plans(dive: DiveInput, workspace: Workspace, config: Config, *, fo
     return run_photo_plans(workspace, config, force=force)
 
 
+def run_reference(dive: DiveInput, workspace: Workspace, config: Config, *, force: bool = False) -> StepResult:
+    from auvpost.referencing.action import run
+    return run(dive, workspace, config, force=force)
+
+
 def run_reconstruct(dive: DiveInput, workspace: Workspace, config: Config, *, force: bool = False) -> StepResult:
     from auvpost.photogrammetry.action import run
     return run(dive.log, workspace, config, objects=dive.objects, truth=dive.truth, force=force)
@@ -82,6 +87,8 @@ STAGES: dict[str, StageType] = {
     "coverage": StageType("plan", run_coverage, "coverage audit of the dive (camera, sonar, gaps); options: the plan section"),
     "plan_photo": StageType("plan", run_photo_plans, "RRT photo passes over every detected object for the next dive, "
                                                      "checked; options: the plan section"),
+    "reference": StageType("reference", run_reference, "stereo referencing to the CP models and the navigation audit "
+                                                       "(auvpost reference); options: the reference section"),
     "reconstruct": StageType("reconstruct", run_reconstruct, "the textured 3D model (auvpost reconstruct); options: "
                                                              "the reconstruct section"),
     "report": StageType("report", run_report, "the dive's self-contained HTML report; options: the report section"),

@@ -78,11 +78,50 @@ def consistency_graph(dc: np.ndarray, dm: np.ndarray, tol: np.ndarray, allowed: 
     return adj
 
 
+@numba.njit(cache=True)
+def orient_graph(adj: np.ndarray, diff: np.ndarray, info: np.ndarray, model: np.ndarray, gate2: float) -> None:
+    """Keep only the edges whose cloud vector c_k − c_j, rotated into the model frame (diff[j, k]), equals the model
+    vector p_l − p_i within the Mahalanobis gate (info[j, k]: its information matrix)."""
+    n = model.shape[0]
+    m = diff.shape[0]
+    for j in range(m):
+        for k in range(j + 1, m):
+            for i in range(n):
+                for l in range(n):
+                    a, b = j * n + i, k * n + l
+                    if not adj[a, b]:
+                        continue
+                    r0 = diff[j, k, 0] - (model[l, 0] - model[i, 0])
+                    r1 = diff[j, k, 1] - (model[l, 1] - model[i, 1])
+                    r2 = diff[j, k, 2] - (model[l, 2] - model[i, 2])
+                    q = (r0 * (info[j, k, 0, 0] * r0 + info[j, k, 0, 1] * r1 + info[j, k, 0, 2] * r2)
+                         + r1 * (info[j, k, 1, 0] * r0 + info[j, k, 1, 1] * r1 + info[j, k, 1, 2] * r2)
+                         + r2 * (info[j, k, 2, 0] * r0 + info[j, k, 2, 1] * r1 + info[j, k, 2, 2] * r2))
+                    if q > gate2:
+                        adj[a, b] = False
+                        adj[b, a] = False
+
+
+ORIENT_GATE2 = 14.16  # χ²(3) at 99.7 %: the 3-σ gate of a 3-D vector
+
+
+def _orientation_information(cloud, cov, sigma, rotation, rotation_sigma):
+    """Rotated cloud difference vectors and their information: the points' covariances plus the prior rotation's
+    uncertainty (σ_rot · length, isotropic)."""
+    diff = (cloud[None, :, :] - cloud[:, None, :]) @ rotation.T
+    length2 = np.sum(diff ** 2, axis=2)
+    covs = cov if cov is not None else np.broadcast_to(np.eye(3) * sigma ** 2, (len(cloud), 3, 3))
+    pair = rotation @ (covs[:, None] + covs[None, :]) @ rotation.T
+    pair = pair + (rotation_sigma ** 2 * length2 + 1e-12)[:, :, None, None] * np.eye(3)
+    return np.ascontiguousarray(diff), np.ascontiguousarray(np.linalg.inv(pair))
+
+
 def identify_clique(model: np.ndarray, cloud: np.ndarray, *, cov: np.ndarray | None = None, sigma: float = 0.01,
-                    reinclude: bool = True, max_assignments: int = 16, allowed: np.ndarray | None = None
-                    ) -> Identification:
+                    reinclude: bool = True, max_assignments: int = 16, allowed: np.ndarray | None = None,
+                    rotation: np.ndarray | None = None, rotation_sigma: float = 0.0) -> Identification:
     """Maximum-clique identification of model (N, 3) CPs in cloud (M, 3); cov (M, 3, 3) or isotropic sigma;
-    allowed (M, N): which correspondences may be considered (a navigation prior), all by default."""
+    allowed (M, N): which correspondences may be considered (a navigation prior), all by default; rotation
+    (model ← cloud, 3 × 3, known to rotation_sigma rad) makes the pairs agree as vectors, not only in length."""
     t0 = time.perf_counter()
     n, m = len(model), len(cloud)
     if n < 3 or m < 3:
@@ -90,7 +129,11 @@ def identify_clique(model: np.ndarray, cloud: np.ndarray, *, cov: np.ndarray | N
     dm, dc = _distances(model), _distances(cloud)
     tol = pair_tolerance(cloud, cov, sigma)
     allowed = np.ones((m, n), np.bool_) if allowed is None else np.ascontiguousarray(allowed, np.bool_)
-    cliques = maximum_cliques(consistency_graph(dc, dm, tol, allowed), min_size=3, max_found=max_assignments)
+    adj = consistency_graph(dc, dm, tol, allowed)
+    if rotation is not None:
+        orient_graph(adj, *_orientation_information(cloud, cov, sigma, rotation, rotation_sigma),
+                     np.ascontiguousarray(model, np.float64), ORIENT_GATE2)
+    cliques = maximum_cliques(adj, min_size=3, max_found=max_assignments)
     assignments = []
     for c in cliques:
         pairs = {int(v // n): int(v % n) for v in c}

@@ -4,6 +4,7 @@ and report.json with the same content; with several workspaces, a campaign table
 from __future__ import annotations
 
 import base64
+import csv
 import html
 import json
 from pathlib import Path
@@ -19,7 +20,12 @@ from auvpost.report.config import ReportConfig
 from auvpost.report.errors import ReportError
 
 STEP = "report"
-STEPS = ("ingest", "map", "reconstruct", "plan/coverage")
+STEPS = ("ingest", "map", "reference", "reconstruct", "plan/coverage")
+AUDIT_KEYS = ("frames_total", "frames_with_model_in_view", "frames_referenced", "frames_referenced_by_tracking",
+              "frames_ambiguous", "wrong_identifications", "frames_with_4_cps_visible", "referenced_share_of_those")
+AUDIT_ERRORS = ("nav_error_m", "nav_depth_error_m", "nav_heading_error_deg", "predicted_position_sigma_m",
+                "position_error_vs_truth_m", "nav_error_vs_truth_m", "heading_error_vs_truth_deg",
+                "nav_heading_error_vs_truth_deg")
 
 
 def _load_json(path: Path) -> dict | None:
@@ -114,6 +120,17 @@ def dive_section(ws: Workspace, cfg: ReportConfig) -> dict:
         section["figures"]["information"] = figures.grid(_grid(map_dir / "information.tif"), extent, "information I = B * G",
                                                          "I", detections, cfg.dpi)
         section["figures"]["occupancy slices"] = figures.occupancy_slices(_slices(map_dir, summary, cfg.occupancy_slices), cfg.dpi)
+    audit = _load_json(ws.step_dir("reference") / "audit.json")
+    if audit:
+        section["audit"] = {k: audit.get(k) for k in AUDIT_KEYS}
+        section["audit_errors"] = {k: audit[k] for k in AUDIT_ERRORS if audit.get(k)}
+        frames = [r for r in csv.DictReader((ws.step_dir("reference") / "frames.csv").open()) if r["referenced"] == "1"]
+        if frames:
+            col = lambda k: np.array([float(r[k]) if r.get(k) else np.nan for r in frames])  # noqa: E731
+            truth_err = col("position_error_vs_truth_m")
+            section["figures"]["navigation audit (stereo referencing)"] = figures.referencing(
+                col("t"), col("nav_error_m"), col("position_sigma_m"),
+                truth_err if np.isfinite(truth_err).any() else None, cfg.dpi)
     model = _load_json(ws.step_dir("reconstruct") / "metrics.json")
     if model:
         section["model"] = {k: model.get(k) for k in MODEL_KEYS} | {f"F@{k} m": v for k, v in model.get("fscore", {}).items()}
@@ -181,6 +198,11 @@ def render_html(sections: list[dict]) -> str:
                                 [[d["id"], d["centroid"], d["height"], d["area"], d["score"], d["matched_object"]]
                                  for d in s["detections"]]))
         parts += [_img(png, name) for name, png in s["figures"].items()]
+        if "audit" in s:
+            parts.append("<h3>Navigation audit (stereo referencing to the CP models)</h3>"
+                         + _table(list(s["audit"]), [list(s["audit"].values())])
+                         + _table(["error", "median", "p95", "max"],
+                                  [[k, e["median"], e["p95"], e["max"]] for k, e in s["audit_errors"].items()]))
         if "model" in s:
             parts.append("<h3>3D model (reconstruct/model.glb)</h3>" + _table(list(s["model"]), [list(s["model"].values())]))
         if "coverage" in s:

@@ -49,6 +49,21 @@ def nav_error(nav: np.ndarray, truth: np.ndarray, dpi: int) -> bytes:
     return _png(fig, dpi)
 
 
+def referencing(t: np.ndarray, nav_error: np.ndarray, sigma: np.ndarray, truth_error: np.ndarray | None, dpi: int) -> bytes:
+    """The logged navigation against stereo referencing over time, with the referencing's own σ (and its error
+    against the truth when known)."""
+    fig, ax = plt.subplots(figsize=(7, 3))
+    ax.plot(t, nav_error, "o", ms=3, label="navigation − referenced position")
+    ax.plot(t, sigma, "_", ms=6, label="referencing σ (predicted)")
+    if truth_error is not None:
+        ax.plot(t, truth_error, "x", ms=3, label="referenced − true position")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("m")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return _png(fig, dpi)
+
+
 def grid(values: np.ndarray, extent: tuple[float, float, float, float], title: str, unit: str, detections: list[dict],
          dpi: int) -> bytes:
     """A raster (row 0 south) with the detections boxed."""

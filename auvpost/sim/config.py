@@ -46,6 +46,7 @@ class CameraConfig:
     tilt_deg: float = 25.0  # optical axis tilted forward from straight down
     mount_xyz: list[float] = field(default_factory=lambda: [0.9, -0.1, -0.3])  # left camera in base_link
     noise: float = 2.0  # σ of pixel noise, grey levels
+    supersample: int = 3  # rays per edge pixel along each axis, averaged (anti-aliasing); 1 = one ray per pixel
     jpeg_quality: int = 92  # 0 logs raw sensor_msgs/Image
     attenuation: list[float] = field(default_factory=lambda: [0.04, 0.05, 0.14])  # β per channel B, G, R, 1/m
     backscatter: list[float] = field(default_factory=lambda: [70.0, 60.0, 20.0])  # B∞ per channel B, G, R

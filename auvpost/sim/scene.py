@@ -13,7 +13,7 @@ from auvpost.sim.config import SceneKind, SimConfig
 from auvpost.sim.errors import SimulationError
 from auvpost.sim.texture import fbm
 
-SAND, STEEL, YELLOW, RUST, PANEL, CONCRETE = 0, 1, 2, 3, 4, 5
+SAND, STEEL, YELLOW, RUST, PANEL, CONCRETE, HAZARD = 0, 1, 2, 3, 4, 5, 7
 SEABED_DEPTH = -40.0  # m, ENU z of the mean seabed
 
 
@@ -116,7 +116,7 @@ def _manifold(oid: str, position: np.ndarray, yaw: float) -> SceneObject:
     parts.append((box((6.0, 4.0, 0.3), (-3.0, -2.0, 0.0)), STEEL))  # skid
     for sx in (-1, 1):
         for sy in (-1, 1):
-            parts.append((box((0.3, 0.3, 2.0), (sx * 2.85 - 0.15, sy * 1.85 - 0.15, 0.3)), YELLOW))  # posts
+            parts.append((box((0.3, 0.3, 2.0), (sx * 2.85 - 0.15, sy * 1.85 - 0.15, 0.3)), HAZARD))  # posts, striped
     for sy in (-1, 1):
         parts.append((box((6.0, 0.3, 0.3), (-3.0, sy * 1.85 - 0.15, 2.3)), YELLOW))  # top beams along x
     for sx in (-1, 1):
@@ -127,11 +127,11 @@ def _manifold(oid: str, position: np.ndarray, yaw: float) -> SceneObject:
     valve_lo = [(-1.25, -0.25, 0.75), (0.75, -0.25, 0.75)]
     for lo in valve_lo:
         parts.append((box((0.5, 0.5, 0.5), lo), RUST))
-        parts.append((cylinder(0.25, 0.06, (lo[0] + 0.25, lo[1] + 0.25, 1.28), "z"), YELLOW))  # hand wheel
+        parts.append((cylinder(0.25, 0.06, (lo[0] + 0.25, lo[1] + 0.25, 1.28), "z"), HAZARD))  # hand wheel
     module = ((1.2, 0.8, 0.9), (-2.4, 0.6, 0.3))
     parts.append((box(*module), PANEL))  # control module
     tree = ((0.8, 0.8, 0.6), (1.4, -1.4, 0.3))
-    parts.append((box(*tree), STEEL))
+    parts.append((box(*tree), YELLOW))  # the tree, painted
     parts.append((box((1.0, 0.1, 0.7), (1.5, 1.3, 0.3)), PANEL))  # control panel plate
     frame_outer = [[-3.0, -2.0, 2.6], [3.0, -2.0, 2.6], [3.0, 2.0, 2.6], [-3.0, 2.0, 2.6]]
     frame_inner = [[-2.7, -1.7, 2.6], [2.7, -1.7, 2.6], [2.7, 1.7, 2.6], [-2.7, 1.7, 2.6]]

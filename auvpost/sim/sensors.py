@@ -134,10 +134,7 @@ class StereoRenderer:
         self.cfg = cfg
         self.left_cal, self.right_cal = calibrations(cfg)
         u, v = np.meshgrid(np.arange(cfg.width, dtype=np.float64), np.arange(cfg.height, dtype=np.float64))
-        pix = np.stack([u.ravel(), v.ravel()], axis=1).reshape(-1, 1, 2)
-        norm = cv2.undistortPoints(pix, self.left_cal.K, self.left_cal.D).reshape(-1, 2)
-        d = np.column_stack([norm, np.ones(len(norm))])
-        self.dirs = d / np.linalg.norm(d, axis=1, keepdims=True)  # optical frame, per pixel
+        self.dirs = self._directions(np.stack([u.ravel(), v.ravel()], axis=1))  # optical frame, per pixel centre
         self.r_bc = camera_mount_rotation(cfg.tilt_deg)
         self.left_mount = np.asarray(cfg.mount_xyz, float)
         self.right_mount = self.left_mount + self.r_bc @ np.array([cfg.baseline, 0.0, 0.0])
@@ -148,10 +145,15 @@ class StereoRenderer:
         mount = self.left_mount if side == "left" else self.right_mount
         return r_wb @ self.r_bc, position + r_wb @ mount
 
-    def render(self, position: np.ndarray, quat: np.ndarray, side: str, rng: np.random.Generator) -> np.ndarray:
+    def _directions(self, pixels: np.ndarray) -> np.ndarray:
+        """Unit viewing rays (optical frame) through pixel positions (N, 2) of the distorted image."""
+        norm = cv2.undistortPoints(pixels.reshape(-1, 1, 2), self.left_cal.K, self.left_cal.D).reshape(-1, 2)
+        d = np.column_stack([norm, np.ones(len(norm))])
+        return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+    def _shade(self, origin: np.ndarray, dirs: np.ndarray, quat: np.ndarray) -> tuple[np.ndarray, dict]:
+        """Colour (N, 3, before sensor noise) seen along world rays, and the cast's hits."""
         cfg = self.cfg
-        r_wc, origin = self.camera_pose(position, quat, side)
-        dirs = self.dirs @ r_wc.T
         res = self.rays.cast(origin, dirs)
         hit = res["hit"]
         dist = np.where(hit, res["t"], 0.0)
@@ -170,7 +172,42 @@ class StereoRenderer:
         beta = np.asarray(cfg.attenuation)[None, :]
         b_inf = np.asarray(cfg.backscatter)[None, :]
         trans = np.where(hit[:, None], np.exp(-beta * dist[:, None]), 0.0)
-        img = 255.0 * col * trans + b_inf * (1.0 - trans)
+        return 255.0 * col * trans + b_inf * (1.0 - trans), res
+
+    def _edges(self, res: dict) -> np.ndarray:
+        """Pixels on a silhouette or a crease (hit, material, depth or normal changes to a neighbour)."""
+        cfg = self.cfg
+        shape = (cfg.height, cfg.width)
+        t = np.where(res["hit"], res["t"], 1e6).reshape(shape)
+        mat = res["material"].reshape(shape)
+        nrm = res["normal"].reshape(shape + (3,))
+        edge = np.zeros(shape, bool)
+        for axis in (0, 1):
+            a = [slice(None)] * 2
+            b = [slice(None)] * 2
+            a[axis], b[axis] = slice(1, None), slice(None, -1)
+            a, b = tuple(a), tuple(b)
+            jump = ((mat[a] != mat[b]) | (np.abs(t[a] - t[b]) > 0.02 * np.minimum(t[a], t[b]))
+                    | (np.sum(nrm[a] * nrm[b], axis=-1) < 0.95))
+            edge[a] |= jump
+            edge[b] |= jump
+        return edge.ravel()
+
+    def render(self, position: np.ndarray, quat: np.ndarray, side: str, rng: np.random.Generator) -> np.ndarray:
+        """One image. Pixels on edges are the mean of supersample² rays over the pixel's area (a sensor integrates
+        its pixel), so silhouettes and corners are anti-aliased with the sub-pixel position a real image has."""
+        cfg = self.cfg
+        r_wc, origin = self.camera_pose(position, quat, side)
+        img, res = self._shade(origin, self.dirs @ r_wc.T, quat)
+        k = int(cfg.supersample)
+        if k > 1:
+            edge = np.flatnonzero(self._edges(res))
+            offsets = (np.arange(k) + 0.5) / k - 0.5
+            du, dv = (g.ravel() for g in np.meshgrid(offsets, offsets))
+            u, v = edge % cfg.width, edge // cfg.width
+            sub = np.column_stack([(u[:, None] + du[None]).ravel(), (v[:, None] + dv[None]).ravel()])
+            sub_col, _ = self._shade(origin, self._directions(sub) @ r_wc.T, quat)
+            img[edge] = sub_col.reshape(len(edge), k * k, 3).mean(axis=1)
         img += rng.normal(0.0, cfg.noise, img.shape)
         return np.clip(img, 0, 255).astype(np.uint8).reshape(cfg.height, cfg.width, 3)
 

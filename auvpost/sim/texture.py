@@ -59,6 +59,7 @@ MATERIALS = {
     4: ("panel", (0.55, 0.45, 0.30)),
     5: ("concrete", (0.62, 0.64, 0.63)),
     6: ("mud", (0.35, 0.45, 0.50)),
+    7: ("paint_hazard", (0.15, 0.70, 0.85)),
 }
 
 
@@ -82,7 +83,7 @@ def albedo(points: np.ndarray, material: np.ndarray, seed: int) -> np.ndarray:
             rust = np.clip((fbm(p, seed=seed + 7, scale=0.4) - 0.55) * 4.0, 0.0, 1.0)[:, None]
             shade = 0.5 + 0.25 * c + 0.4 * f
             base = base * (1 - rust) + np.asarray(MATERIALS[3][1])[None, :] * rust
-            if name == "paint_yellow":  # hazard stripes: markings a matcher can lock onto
+            if name == "paint_hazard":  # hazard stripes: markings a matcher can lock onto
                 stripes = (np.floor((p[:, 0] + p[:, 1] + p[:, 2]) / 0.15) % 2 == 0)[:, None]
                 base = np.where(stripes, base, base * 0.25)
         out[sel] = np.clip(base * shade[:, None], 0.0, 1.0)

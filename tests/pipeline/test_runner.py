@@ -65,17 +65,19 @@ def test_sample_pipeline_skips_forces_and_restarts_from_a_stage(tmp_path):
     first = run_cli("run", pipe, SAMPLE, "--out", tmp_path)
     assert first.exit_code == 0, first.stderr
     summary = json.loads((tmp_path / "run_summary.json").read_text())
-    assert [s["status"] for s in summary["dives"][0]["stages"]] == ["done"] * 5
+    assert [s["status"] for s in summary["dives"][0]["stages"]] == ["done"] * 6
     assert (tmp_path / "pipeline.resolved.yaml").exists()
     ws = tmp_path / "manifold"
     assert json.loads((ws / "plan" / "photo_manifold_1" / "summary.json").read_text())["check"]["ok"]
     assert "manifold_1" in json.loads((ws / "plan" / "coverage" / "coverage.json").read_text())["objects"]
+    assert json.loads((ws / "reference" / "audit.json").read_text())["frames_referenced"] > 0
+    assert "Navigation audit" in (ws / "report" / "report.html").read_text()
     detections = json.loads((tmp_path / "manifold" / "map" / "detections.json").read_text())["detections"]
     assert [d["matched_object"] for d in detections] == ["manifold_1"]
     run_cli("run", pipe, SAMPLE, "--out", tmp_path)
-    assert [s["status"] for s in json.loads((tmp_path / "run_summary.json").read_text())["dives"][0]["stages"]] == ["skipped"] * 5
+    assert [s["status"] for s in json.loads((tmp_path / "run_summary.json").read_text())["dives"][0]["stages"]] == ["skipped"] * 6
     run_cli("run", pipe, SAMPLE, "--out", tmp_path, "--from", "map")
-    assert [s["status"] for s in json.loads((tmp_path / "run_summary.json").read_text())["dives"][0]["stages"]] == ["skipped"] + ["done"] * 4
+    assert [s["status"] for s in json.loads((tmp_path / "run_summary.json").read_text())["dives"][0]["stages"]] == ["skipped"] + ["done"] * 5
     changed = run_cli("run", pipe, SAMPLE, "--out", tmp_path, "--set", "map.resolution=0.25")
     assert changed.exit_code == 0
     assert json.loads((tmp_path / "manifold" / "map" / "summary.json").read_text())["resolution"] == 0.25

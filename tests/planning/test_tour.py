@@ -16,7 +16,7 @@ def _objects(rng: np.random.Generator, n_objects: int) -> list[ObjectModel]:
     for i in range(n_objects):
         sets = {s: {k: rng.uniform(-3, 3, 3) for k in range(1, 5)} for s in "ABC"[: rng.integers(1, 4)]}
         targets = [Target(f"t{i}_{j}", rng.uniform(-3, 3, 3), rng.choice(list(sets))) for j in range(rng.integers(1, 4))]
-        out.append(ObjectModel(f"obj_{i}", "test", rng.uniform(-200, 200, 3), np.array([0, 0, 0, 1.0]), 0.5, sets, targets))
+        out.append(ObjectModel(f"obj_{i}", "test", rng.uniform(-200, 200, 3), np.array([0, 0, 0, 1.0]), 0.5, 0.2, 2.0, sets, targets))
     return out
 
 

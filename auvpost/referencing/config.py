@@ -1,0 +1,40 @@
+"""Configuration of `auvpost reference` (section `reference` of auvpost.yaml). Lengths m, angles deg."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+from auvpost.vision.stereo import StereoSettings
+
+
+class Method(StrEnum):
+    CLIQUE = "clique"  # consistency graph + maximum clique (default)
+    EXHAUSTIVE = "exhaustive"  # the paper's structural-coherence search, with a time cap per frame
+
+
+@dataclass
+class ReferenceConfig:
+    method: Method = Method.CLIQUE
+    start: float | None = None  # s, header time: first stereo pair used
+    stop: float | None = None
+    max_range: float = 8.0  # m: CPs farther from the camera are not expected in the images
+    image_margin: int = 8  # px: CPs projected closer than this to the border are not in view
+    min_points: int = 4  # identified CPs a frame needs to be referenced (3 fix a pose but leave no check)
+    prior_k: float = 3.0  # σ of the a-priori gate: a cloud point may be CP i only within this many σ of where the
+    # navigation and the object database put CP i; the referenced pose must lie within it too
+    nav_sigma: float | None = None  # m, 1-σ of the navigation position; None = from the logged covariance
+    nav_heading_sigma_deg: float = 1.0  # 1-σ of the navigation heading; with the database's yaw σ it bounds how
+    # far the object's axes may turn from the prior, which makes CP pairs agree as vectors, not only in length
+    tracking_window: float = 10.0  # s: a frame left unreferenced is retried with the object pose of the nearest
+    # referenced frame within this time (the navigation's relative accuracy over seconds is far better than its
+    # absolute accuracy or the database's)
+    tracking_sigma: float = 0.03  # m, 1-σ of that pose carried over ...
+    tracking_drift: float = 0.01  # m/s ... growing with the time between the frames
+    tracking_heading_sigma_deg: float = 0.5
+    tracking_min_points: int = 3  # the tight gate makes 3 identified CPs safe
+    same_pose_tolerance: float = 0.1  # m: assignments whose poses place every CP within this are one answer
+    exhaustive_time_cap: float = 2.0  # s per frame
+    refine_min_rate: float = 0.5  # --refine-model keeps the CPs identified in at least this share of the frames
+    # that had them in view
+    stereo: StereoSettings = field(default_factory=StereoSettings)
