@@ -201,7 +201,7 @@ def _whitened(pose: Pose, model: np.ndarray, cloud: np.ndarray, cov: np.ndarray)
 def _consistent_fit(model, pts, cov, a: dict[int, int], rotation, rotation_sigma, min_points: int, k: float):
     """Fit the assignment; while its χ² contradicts the stereo error model, drop the worst point (a clutter corner
     the clique took in). None when fewer than min_points remain or the pose turns the object's axes further
-    from the prior than k times its heading σ."""
+    from the prior than k σ (the prior's heading σ and the fit's rotation σ)."""
     while len(a) >= max(min_points, 3):
         j = np.array(sorted(a))
         i = np.array([a[x] for x in j])
@@ -211,8 +211,10 @@ def _consistent_fit(model, pts, cov, a: dict[int, int], rotation, rotation_sigma
             return None
         w = _whitened(pose, model[i], pts[j], cov[j])
         if w.sum() <= chi2.ppf(CHI2_CONFIDENCE, 3 * len(j) - 6):
+            # the turn from the prior, against the prior's heading σ and the fit's own rotation σ together
             turn = np.linalg.norm(Rotation.from_matrix(pose.R @ rotation.T).as_rotvec())
-            return (a, pose) if turn <= k * rotation_sigma else None
+            fit_sigma = np.sqrt(np.linalg.eigvalsh(pose.cov[:3, :3])[-1])
+            return (a, pose) if turn <= k * np.hypot(rotation_sigma, fit_sigma) else None
         del a[int(j[np.argmax(w)])]
     return None
 

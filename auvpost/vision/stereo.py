@@ -66,9 +66,10 @@ class StereoSettings:
     max_disparity: float = 120.0  # px
     lr_tolerance: float = 1.0  # px: the right-to-left match must come back within this
     row_tolerance: float = 1.0  # px: the refined corners of a pair must lie on the same rectified row
-    sigma_px: float = 0.3  # px, σ of a refined corner's image position (u and v), against the true 3-D corner
-    sigma_disparity: float = 0.25  # px, σ of the disparity of a matched pair (both values measured on the
-    # simulator's anti-aliased 640 × 480 images against the truth: tests/vision)
+    sigma_px: float = 0.4  # px, σ of a refined corner's image position (u and v) against the true 3-D corner: the
+    # median 2-D error is 0.34 px on the simulator's anti-aliased 640 × 480 images, with heavier tails at corners on
+    # occluding edges
+    sigma_disparity: float = 0.25  # px, σ of the disparity of a matched pair (median error 0.14 px, p90 0.40 px)
 
 
 @dataclass(frozen=True)

@@ -35,9 +35,8 @@ def test_no_wrong_identification_and_most_frames_with_cps_in_view_referenced(ref
     assert audit["frames_total"] == len(rows) == 83
     assert audit["wrong_identifications"] == 0
     assert audit["frames_with_4_cps_visible"] >= 20
-    # the acceptance goal is 0.8; this sample reaches 23 of 29 (docs/reference.md says why)
-    assert audit["referenced_share_of_those"] >= 0.75
-    assert audit["frames_referenced"] >= 20
+    assert audit["referenced_share_of_those"] >= 0.8
+    assert audit["frames_referenced"] >= 25
 
 
 def test_referenced_position_beats_the_navigation_and_matches_its_error_model(referenced):
