@@ -20,7 +20,7 @@ class ReconstructConfig:
     spatial_neighbors: int = 20  # images matched by navigation proximity (0: no spatial matching)
     spatial_max_distance: float = 6.0  # m between camera priors for spatial matching
     prior_sigma: float = 0.5  # m, σ of the navigation position priors
-    max_depth: float = 5.0  # m: stereo depth used for fusion
+    max_depth: float = 5.0  # m: range (along each viewing ray) of the stereo depth used for fusion
     voxel: float = 0.02  # m, TSDF voxel edge
     sgbm_disparities: int = 64  # a multiple of 16
     sgbm_block: int = 5

@@ -16,6 +16,14 @@ from auvpost.vision.stereo import Rectifier
 MIN_DEPTH_PIXELS = 2000  # fewer valid depths: the pair adds nothing
 
 
+def _disparity(sgbm, left: np.ndarray, right: np.ndarray, pad: int) -> np.ndarray:
+    """SGBM disparity (px) of a rectified pair. Both images are padded on the left by the disparity range first,
+    so that the left band of the image, which SGBM leaves empty, gets the disparities its content has within the
+    right image (black padding matches nothing)."""
+    grow = lambda img: cv2.copyMakeBorder(img, 0, 0, pad, 0, cv2.BORDER_CONSTANT, value=0)  # noqa: E731
+    return sgbm.compute(grow(left), grow(right))[:, pad:].astype(np.float32) / 16.0
+
+
 def fuse_stereo(images: ImageSet, sparse: SparseModel, config: ReconstructConfig, world_align=None) -> o3d.geometry.TriangleMesh:
     """TSDF fusion of every registered pair's SGBM depth; world_align (4 × 4) maps the model into the output frame."""
     rect = Rectifier.from_calibrations(images.left, images.right, images.right_from_left)
@@ -32,14 +40,16 @@ def fuse_stereo(images: ImageSet, sparse: SparseModel, config: ReconstructConfig
     intrinsic = o3d.core.Tensor(k_rect, o3d.core.float64)
     align = np.eye(4) if world_align is None else world_align
     names = [n for n in images.names if n in sparse.world_from_left]
+    u, v = np.meshgrid(np.arange(images.left.width), np.arange(images.left.height))
+    range_per_depth = np.sqrt(((u - k_rect[0, 2]) / f) ** 2 + ((v - k_rect[1, 2]) / k_rect[1, 1]) ** 2 + 1.0)
     with progress("fusing stereo depth", total=len(names)) as advance:
         for name in names:
             advance(1)
             left, right = rect.rectify(cv2.imread(str(images.root / "left" / name)),
                                        cv2.imread(str(images.root / "right" / name)))
-            disp = sgbm.compute(left, right).astype(np.float32) / 16.0
+            disp = _disparity(sgbm, left, right, config.sgbm_disparities)
             depth = np.where(disp > 1.0, f * baseline / np.maximum(disp, 1e-6), 0.0).astype(np.float32)
-            depth[depth > config.max_depth] = 0.0
+            depth[depth * range_per_depth > config.max_depth] = 0.0  # max_depth bounds the range along each ray
             if (depth > 0).sum() < MIN_DEPTH_PIXELS:
                 continue
             world_from_rect = align @ sparse.world_from_left[name] @ np.block([[r_rect.T, np.zeros((3, 1))], [np.zeros((1, 3)), np.ones((1, 1))]])

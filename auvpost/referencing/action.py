@@ -140,6 +140,7 @@ class FrameResult:
     cloud_points: int = 0
     identified: dict[int, np.ndarray] = field(default_factory=dict)  # CP number → its stereo point (rectified frame)
     ambiguous: bool = False
+    alternatives: list[str] = field(default_factory=list)  # the other equally good assignments (CP numbers)
     reason: str = ""
     pose: Pose | None = None  # object ← rectified left camera
     object_from_body: np.ndarray | None = None
@@ -278,6 +279,7 @@ def _identify_set(s: CpSet, prior: Prior, predicted: np.ndarray, world_from_rect
                for d in distinct):
             distinct.append(fit)
     res.ambiguous = len(distinct) > 1
+    res.alternatives = [" ".join(str(int(s.ids[i])) for i in sorted(d[2].values())) for d in distinct[1:]]
     inside = [d for d in distinct if d[0] <= 1.0]
     if not inside:
         res.reason = "the referenced pose is outside the prior's gate"
@@ -348,9 +350,9 @@ def _nearest_other(points: np.ndarray) -> np.ndarray:
     return d.min(axis=1)
 
 
-FRAME_FIELDS = ["t", "cp_set", "prior", "cps_in_view", "cloud_points", "identified", "cps", "referenced", "ambiguous", "reason",
-                "x", "y", "z", "yaw_deg", "position_sigma_m", "nav_x", "nav_y", "nav_z", "nav_yaw_deg", "nav_error_m",
-                "nav_depth_error_m", "nav_heading_error_deg", "true_x", "true_y", "true_z", "true_yaw_deg",
+FRAME_FIELDS = ["t", "cp_set", "prior", "cps_in_view", "cloud_points", "identified", "cps", "referenced", "ambiguous",
+                "alternatives", "reason", "x", "y", "z", "yaw_deg", "position_sigma_m", "nav_x", "nav_y", "nav_z",
+                "nav_yaw_deg", "nav_error_m", "nav_depth_error_m", "nav_heading_error_deg", "true_x", "true_y", "true_z", "true_yaw_deg",
                 "cps_visible_truth", "wrong_identifications", "position_error_vs_truth_m", "nav_error_vs_truth_m",
                 "heading_error_vs_truth_deg", "nav_heading_error_vs_truth_deg"]
 
@@ -400,7 +402,8 @@ def _reference_dive(log: DiveLog, sets: list[CpSet], rc: ReferenceConfig, truth:
     track = log.nav_track()
     nav_sigma = rc.nav_sigma if rc.nav_sigma is not None else track.position_sigma()
     if not np.isfinite(nav_sigma):
-        raise ReferencingError("the navigation has no covariance to size the a-priori gate", hint="set reference.nav_sigma (m)")
+        raise ReferencingError("the navigation has no covariance to size the a-priori gate",
+                               hint="set reference.nav_sigma (m)")
     objects = {s.object.id: s for s in sets}
     database = {oid: database_prior(s.object, s.world_from_object, nav_sigma, rc) for oid, s in objects.items()}
     size = (left.width, left.height)
@@ -499,7 +502,7 @@ def _row(res: FrameResult, objects: dict[str, CpSet], truth: Truth | None, sets:
     row: dict = {"t": round(res.t, 6), "cp_set": res.set_key, "prior": res.prior, "cps_in_view": res.cps_in_view,
                  "cloud_points": res.cloud_points, "identified": len(res.identified),
                  "cps": " ".join(str(i) for i in sorted(res.identified)), "referenced": int(res.pose is not None),
-                 "ambiguous": int(res.ambiguous), "reason": res.reason}
+                 "ambiguous": int(res.ambiguous), "alternatives": "; ".join(res.alternatives), "reason": res.reason}
     s = next((x for x in sets if x.key == res.set_key), None)
     world_from_body_nav = res.world_from_rect @ rect_from_body
     nav = None
@@ -508,7 +511,8 @@ def _row(res: FrameResult, objects: dict[str, CpSet], truth: Truth | None, sets:
         row.update({"nav_x": nav[0, 3], "nav_y": nav[1, 3], "nav_z": nav[2, 3], "nav_yaw_deg": _yaw(nav)})
     ref = res.object_from_body
     if ref is not None:
-        row.update({"x": ref[0, 3], "y": ref[1, 3], "z": ref[2, 3], "yaw_deg": _yaw(ref), "position_sigma_m": res.position_sigma,
+        row.update({"x": ref[0, 3], "y": ref[1, 3], "z": ref[2, 3], "yaw_deg": _yaw(ref),
+                    "position_sigma_m": res.position_sigma,
                     "nav_error_m": np.linalg.norm(nav[:3, 3] - ref[:3, 3]), "nav_depth_error_m": nav[2, 3] - ref[2, 3],
                     "nav_heading_error_deg": _angle_diff(_yaw(nav), _yaw(ref))})
     if truth is not None:
