@@ -27,7 +27,7 @@ from auvpost.progress import progress
 from auvpost.referencing.config import Method, ReferenceConfig
 from auvpost.referencing.errors import ReferencingError
 from auvpost.referencing.identify import identify_clique, identify_exhaustive
-from auvpost.referencing.pose import Pose, fit_rigid
+from auvpost.referencing.pose import Pose, fit_rigid, skew
 from auvpost.sim.navigation import load_trajectory
 from auvpost.vision.stereo import Rectifier, StereoCloud, stereo_cloud
 
@@ -187,7 +187,7 @@ def reference_frame(t: float, cloud_of, sets: list[CpSet], priors: dict[str, Pri
     if res.pose is not None:
         res.object_from_body = rigid(res.pose.t, res.pose.R) @ rect_from_body
         lever = (res.pose.R @ rect_from_body[:3, 3])
-        jac = np.hstack([-_skew(lever), np.eye(3)])  # vehicle position = t + R·lever, perturbed R ← exp([δ]×) R
+        jac = np.hstack([-skew(lever), np.eye(3)])  # vehicle position = t + R·lever, perturbed R ← exp([δ]×) R
         res.position_sigma = float(np.sqrt(np.trace(jac @ res.pose.cov @ jac.T)))
     return res
 
@@ -218,10 +218,6 @@ def _consistent_fit(model, pts, cov, a: dict[int, int], rotation, rotation_sigma
             return (a, pose) if turn <= k * np.hypot(rotation_sigma, fit_sigma) else None
         del a[int(j[np.argmax(w)])]
     return None
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
 
 
 def _within_gate(cloud: StereoCloud, predicted: np.ndarray, sigma: np.ndarray, k: float) -> np.ndarray:
@@ -444,7 +440,7 @@ def _reference_dive(log: DiveLog, sets: list[CpSet], rc: ReferenceConfig, truth:
                 added += 1
         if not added:
             break
-    rows = [_row(results[t], objects, truth, sets, rect, rect_from_body, left, rc) for t in sorted(results)]
+    rows = [_row(results[t], truth, sets, rect, rect_from_body, left, rc) for t in sorted(results)]
     tally = {"in_view": {s.key: {int(i): 0 for i in s.ids} for s in sets},
              "identified": {s.key: {int(i): 0 for i in s.ids} for s in sets}, "outside_navigation": outside}
     for r in results.values():
@@ -497,7 +493,7 @@ def _reject_inconsistent(results: dict[float, FrameResult], rc: ReferenceConfig)
         r.reason = "its pose disagrees with the neighbouring referenced frames"
 
 
-def _row(res: FrameResult, objects: dict[str, CpSet], truth: Truth | None, sets: list[CpSet], rect: Rectifier,
+def _row(res: FrameResult, truth: Truth | None, sets: list[CpSet], rect: Rectifier,
          rect_from_body: np.ndarray, cal, rc: ReferenceConfig) -> dict:
     row: dict = {"t": round(res.t, 6), "cp_set": res.set_key, "prior": res.prior, "cps_in_view": res.cps_in_view,
                  "cloud_points": res.cloud_points, "identified": len(res.identified),

@@ -21,7 +21,8 @@ class Pose:
     rms: float  # m, RMS of the residuals
 
 
-def _skew(v: np.ndarray) -> np.ndarray:
+def skew(v: np.ndarray) -> np.ndarray:
+    """[v]× of one vector (3,) or of many (…, 3)."""
     x, y, z = np.moveaxis(v, -1, 0)
     zero = np.zeros_like(x)
     return np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1), np.stack([-y, x, zero], -1)], -2)
@@ -60,7 +61,7 @@ def fit_rigid(model: np.ndarray, cloud: np.ndarray, cov: np.ndarray | None = Non
         rc = cloud @ r.T
         res = model - (rc + t)
         w = np.linalg.inv(r @ covs @ r.T)  # information of each residual
-        jac = np.concatenate([_skew(rc), -np.broadcast_to(np.eye(3), (len(cloud), 3, 3))], axis=2)
+        jac = np.concatenate([skew(rc), -np.broadcast_to(np.eye(3), (len(cloud), 3, 3))], axis=2)
         jtw = np.einsum("kai,kab->kib", jac, w)
         return res, np.einsum("kib,kbj->ij", jtw, jac), np.einsum("kib,kb->i", jtw, res)
 
