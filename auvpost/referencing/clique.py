@@ -123,11 +123,10 @@ def maximum_cliques(adj: np.ndarray, *, min_size: int = 1, max_found: int = 16) 
     adj = np.ascontiguousarray(adj, np.bool_)
     if adj.shape[0] == 0:
         return []
-    best, _, size = _max_cliques(adj, min_size, max_found, False)
+    # one pass that keeps every clique of the largest size found so far (a larger one starts the list again)
+    best, found, size = _max_cliques(adj, min_size, max_found, True)
     if size < min_size or len(best) == 0:
         return []
-    # a second pass with the size known collects every clique of that size
-    _, found, _ = _max_cliques(adj, size, max_found, True)
     cliques = [np.sort(row[:size]) for row in found] or [np.sort(best)]
     unique = {tuple(c) for c in cliques}
     return [np.array(c) for c in sorted(unique)]
