@@ -9,6 +9,7 @@ import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -16,7 +17,7 @@ from scipy.stats import chi2
 
 from auvpost.config import Config, as_dict
 from auvpost.errors import read_yaml
-from auvpost.geometry import quat_to_matrix
+from auvpost.geometry import transform_matrix
 from auvpost.io.bag import DiveLog
 from auvpost.io.dive import DiveInput
 from auvpost.io.objects import ObjectModel, load_objects
@@ -58,7 +59,7 @@ class CpSet:
 def cp_sets_of(objects: list[ObjectModel]) -> list[CpSet]:
     out = []
     for obj in objects:
-        w = rigid(obj.position, quat_to_matrix(obj.orientation))
+        w = transform_matrix(obj.position, obj.orientation)
         for sid, pts in obj.cp_sets.items():
             ids = np.array(sorted(pts))
             targets = np.array([t.position for t in obj.targets if t.cp_set == sid]).reshape(-1, 3)
@@ -149,7 +150,7 @@ class FrameResult:
     @property
     def world_from_object(self) -> np.ndarray:
         """The object's pose this frame's referencing implies (navigation ∘ stereo)."""
-        return self.world_from_rect @ np.linalg.inv(rigid(self.pose.t, self.pose.R))
+        return self.world_from_rect @ np.linalg.inv(self.pose.matrix)
 
 
 def _yaw(m: np.ndarray) -> float:
@@ -185,18 +186,11 @@ def reference_frame(t: float, cloud_of, sets: list[CpSet], priors: dict[str, Pri
         if res.pose is not None:
             break
     if res.pose is not None:
-        res.object_from_body = rigid(res.pose.t, res.pose.R) @ rect_from_body
+        res.object_from_body = res.pose.matrix @ rect_from_body
         lever = (res.pose.R @ rect_from_body[:3, 3])
         jac = np.hstack([-skew(lever), np.eye(3)])  # vehicle position = t + R·lever, perturbed R ← exp([δ]×) R
         res.position_sigma = float(np.sqrt(np.trace(jac @ res.pose.cov @ jac.T)))
     return res
-
-
-def _whitened(pose: Pose, model: np.ndarray, cloud: np.ndarray, cov: np.ndarray) -> np.ndarray:
-    """rᵀ (R Σ Rᵀ)⁻¹ r of each residual r = model − (R c + t)."""
-    res = model - (cloud @ pose.R.T + pose.t)
-    info = np.linalg.inv(pose.R @ cov @ pose.R.T)
-    return np.einsum("ka,kab,kb->k", res, info, res)
 
 
 def _consistent_fit(model, pts, cov, a: dict[int, int], rotation, rotation_sigma, min_points: int, k: float):
@@ -210,7 +204,7 @@ def _consistent_fit(model, pts, cov, a: dict[int, int], rotation, rotation_sigma
             pose = fit_rigid(model[i], pts[j], cov[j])
         except ReferencingError:
             return None
-        w = _whitened(pose, model[i], pts[j], cov[j])
+        w = pose.whitened
         if w.sum() <= chi2.ppf(CHI2_CONFIDENCE, 3 * len(j) - 6):
             # the turn from the prior, against the prior's heading σ and the fit's own rotation σ together
             turn = np.linalg.norm(Rotation.from_matrix(pose.R @ rotation.T).as_rotvec())
@@ -226,6 +220,16 @@ def _within_gate(cloud: StereoCloud, predicted: np.ndarray, sigma: np.ndarray, k
     diff = cloud.points[:, None, :] - predicted[None, :, :]
     cov = cloud.cov[:, None] + (sigma ** 2)[None, :, None, None] * np.eye(3)
     return np.einsum("jia,jiab,jib->ji", diff, np.linalg.inv(cov), diff) <= k * k
+
+
+class Fit(NamedTuple):
+    """A consistent assignment (cloud index → CP index), its pose, the prior's predicted CPs placed by that pose,
+    and their largest distance from the model in gate units (≤ 1: the pose agrees with the prior)."""
+
+    assignment: dict[int, int]
+    pose: Pose
+    placed: np.ndarray
+    gate_ratio: float
 
 
 def _identify_set(s: CpSet, prior: Prior, predicted: np.ndarray, world_from_rect: np.ndarray, cloud: StereoCloud,
@@ -257,33 +261,29 @@ def _identify_set(s: CpSet, prior: Prior, predicted: np.ndarray, world_from_rect
     fits = []
     for a in ident.assignments:
         fit = _consistent_fit(s.points, pts, cov, dict(a), rotation, prior.rotation_sigma, prior.min_points, cfg.prior_k)
-        if fit is None:
-            continue
-        a, pose = fit
-        # how far the prior is from this assignment's pose, at every CP of the set, in gate units
-        offset = np.linalg.norm(_apply(rigid(pose.t, pose.R), predicted) - s.points, axis=1)
-        fits.append((float(np.max(offset / gate)), pose.rms, a, pose))
+        if fit is not None:
+            # where this assignment's pose puts the prior's predicted CPs: its distance from the model, in gate units
+            placed = _apply(fit[1].matrix, predicted)
+            fits.append(Fit(*fit, placed, float(np.max(np.linalg.norm(placed - s.points, axis=1) / gate))))
     if not fits:
         res.reason = f"no assignment of {prior.min_points} or more CPs fits the stereo error model and the prior heading"
         return res
     # assignments that differ only in which of two close cloud points a CP took give the same pose: one answer
     # (the best fitting); assignments with distinct poses are a true ambiguity (a symmetric model)
-    distinct: list[tuple] = []
-    for fit in sorted(fits, key=lambda f: f[1]):
-        placed = _apply(rigid(fit[3].t, fit[3].R), predicted)
-        if all(np.max(np.linalg.norm(placed - _apply(rigid(d[3].t, d[3].R), predicted), axis=1)) > cfg.same_pose_tolerance
-               for d in distinct):
+    distinct: list[Fit] = []
+    for fit in sorted(fits, key=lambda f: f.pose.rms):
+        if all(np.max(np.linalg.norm(fit.placed - d.placed, axis=1)) > cfg.same_pose_tolerance for d in distinct):
             distinct.append(fit)
     res.ambiguous = len(distinct) > 1
-    res.alternatives = [" ".join(str(int(s.ids[i])) for i in sorted(d[2].values())) for d in distinct[1:]]
-    inside = [d for d in distinct if d[0] <= 1.0]
+    res.alternatives = [" ".join(str(int(s.ids[i])) for i in sorted(d.assignment.values())) for d in distinct[1:]]
+    inside = [d for d in distinct if d.gate_ratio <= 1.0]
     if not inside:
         res.reason = "the referenced pose is outside the prior's gate"
         return res
     if len(inside) > 1:
         res.reason = "ambiguous: several assignments agree with the prior"
         return res
-    _, _, a, pose = inside[0]
+    a, pose = inside[0].assignment, inside[0].pose
     res.identified = {int(s.ids[i]): pts[j] for j, i in a.items()}
     res.pose = pose
     return res
@@ -302,7 +302,7 @@ class Truth:
         import open3d as o3d
 
         objs = json.loads((folder / "objects.json").read_text())["objects"]
-        poses = {o["id"]: rigid(np.array(o["position"]), quat_to_matrix(np.array(o["orientation"]))) for o in objs}
+        poses = {o["id"]: transform_matrix(np.array(o["position"]), np.array(o["orientation"])) for o in objs}
         scene = None
         if (folder / "scene.ply").exists():
             scene = o3d.t.geometry.RaycastingScene()
@@ -313,7 +313,7 @@ class Truth:
         if not self.track.covered(np.array([t]))[0]:
             return None
         pos, quat, _ = self.track.interpolate(np.array([t]))
-        return rigid(pos[0], quat_to_matrix(quat[0]))
+        return transform_matrix(pos[0], quat[0])
 
     def visible(self, origin: np.ndarray, pts: np.ndarray) -> np.ndarray:
         """Which world points a camera at origin sees unoccluded (within 3 cm of the first surface hit)."""

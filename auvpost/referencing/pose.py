@@ -19,6 +19,14 @@ class Pose:
     t: np.ndarray  # (3,)
     cov: np.ndarray  # (6, 6) of (rotation vector δ of R ← exp([δ]×) R, t), in the object frame
     rms: float  # m, RMS of the residuals
+    whitened: np.ndarray  # (K,) rᵀ (R Σ Rᵀ)⁻¹ r of each residual: their sum is the fit's χ²
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """4 × 4: object ← cloud frame."""
+        out = np.eye(4)
+        out[:3, :3], out[:3, 3] = self.R, self.t
+        return out
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -63,14 +71,15 @@ def fit_rigid(model: np.ndarray, cloud: np.ndarray, cov: np.ndarray | None = Non
         w = np.linalg.inv(r @ covs @ r.T)  # information of each residual
         jac = np.concatenate([skew(rc), -np.broadcast_to(np.eye(3), (len(cloud), 3, 3))], axis=2)
         jtw = np.einsum("kai,kab->kib", jac, w)
-        return res, np.einsum("kib,kbj->ij", jtw, jac), np.einsum("kib,kb->i", jtw, res)
+        return res, w, np.einsum("kib,kbj->ij", jtw, jac), np.einsum("kib,kb->i", jtw, res)
 
     for _ in range(iterations if cov is not None else 0):  # Kabsch is already optimal for isotropic noise
-        _, normal, grad = linearised(r, t)
+        _, _, normal, grad = linearised(r, t)
         step = -np.linalg.solve(normal, grad)
         r = Rotation.from_rotvec(step[:3]).as_matrix() @ r
         t = t + step[3:]
         if np.linalg.norm(step) < 1e-12:
             break
-    res, normal, _ = linearised(r, t)
-    return Pose(r, t, np.linalg.inv(normal), float(np.sqrt(np.mean(np.sum(res ** 2, axis=1)))))
+    res, w, normal, _ = linearised(r, t)
+    return Pose(r, t, np.linalg.inv(normal), float(np.sqrt(np.mean(np.sum(res ** 2, axis=1)))),
+                np.einsum("ka,kab,kb->k", res, w, res))
