@@ -51,6 +51,9 @@ def guarded(fn):
 TopicOpt = Annotated[Optional[str], typer.Option(help="Override the topic found by message type.")]
 ConfigOpt = Annotated[Optional[Path], typer.Option("--config", help="YAML config overlaid on the defaults.")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="Redo the step even if it is up to date.")]
+StartOpt = Annotated[Optional[float], typer.Option(help="First stereo pair / image used (s, header stamp).")]
+StopOpt = Annotated[Optional[float], typer.Option(help="Last stereo pair / image used (s, header stamp).")]
+TruthOpt = Annotated[Optional[Path], typer.Option(help="The dive's truth/ folder (default: found beside the log).")]
 
 
 def _read_overrides(nav_topic, sonar_topic, left_topic, right_topic) -> dict:
@@ -170,11 +173,11 @@ def reference(
     dive: Annotated[Path, typer.Argument(metavar="INPUT", help="A dive folder or a log.")],
     out: Annotated[Path, typer.Option("--out", help="The workspace folder.")],
     objects: Annotated[Optional[Path], typer.Option(help="objects.yaml with the CP models (default: the dive folder's).")] = None,
-    truth: Annotated[Optional[Path], typer.Option(help="The dive's truth/ folder (default: found beside the log).")] = None,
+    truth: TruthOpt = None,
     method: Annotated[Optional[str], typer.Option(help="clique (default) or exhaustive (the paper's search).")] = None,
     refine_model: Annotated[Optional[Path], typer.Option("--refine-model", help="Write objects.yaml keeping only the reliably identified CPs.")] = None,
-    start: Annotated[Optional[float], typer.Option(help="First stereo pair (s, header stamp).")] = None,
-    stop: Annotated[Optional[float], typer.Option(help="Last stereo pair (s).")] = None,
+    start: StartOpt = None,
+    stop: StopOpt = None,
     force: ForceOpt = False,
     config: ConfigOpt = None,
 ) -> None:
@@ -283,10 +286,10 @@ def reconstruct(
     source: Annotated[Path, typer.Argument(metavar="INPUT", help="A dive folder / log, or a folder of images.")],
     out: Annotated[Path, typer.Option("--out", help="The workspace folder.")],
     object_id: Annotated[Optional[str], typer.Option("--object", help="Only the images that see this object.")] = None,
-    start: Annotated[Optional[float], typer.Option(help="First image time (s, header stamp).")] = None,
-    stop: Annotated[Optional[float], typer.Option(help="Last image time (s).")] = None,
+    start: StartOpt = None,
+    stop: StopOpt = None,
     objects: Annotated[Optional[Path], typer.Option(help="objects.yaml (default: the dive folder's).")] = None,
-    truth: Annotated[Optional[Path], typer.Option(help="The dive's truth/ folder (default: found beside the log).")] = None,
+    truth: TruthOpt = None,
     no_correction: Annotated[bool, typer.Option("--no-correction", help="No grey-world + CLAHE correction.")] = False,
     force: ForceOpt = False,
     config: ConfigOpt = None,

@@ -190,5 +190,5 @@ def _scale_and_accuracy(images: ImageSet, sparse, mesh, truth: Path | None, box,
     sample = metrics.sample(registered, 200_000)
     registered.transform(metrics.refine_registration(sample, truth_pts))
     registered = registered.crop(o3d.geometry.AxisAlignedBoundingBox(*eval_box))
-    return {**out, **metrics.evaluate(registered, truth_pts), "truth_samples": int(len(truth_pts)),
+    return {**out, **metrics.evaluate(registered, scene, truth_pts), "truth_samples": int(len(truth_pts)),
             "evaluation_box": [np.round(eval_box[0], 3).tolist(), np.round(eval_box[1], 3).tolist()]}

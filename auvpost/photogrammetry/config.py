@@ -22,7 +22,10 @@ class ReconstructConfig:
     prior_sigma: float = 0.5  # m, σ of the navigation position priors
     max_depth: float = 5.0  # m: range (along each viewing ray) of the stereo depth used for fusion
     voxel: float = 0.02  # m, TSDF voxel edge
-    sgbm_disparities: int = 64  # a multiple of 16
+    tsdf_truncation: float = 6.0  # voxels: the TSDF band each side of a depth (wider bands merge thin parts)
+    tsdf_weight_threshold: float = 3.0  # depth observations a surface needs to be meshed
+    right_depth: bool = True  # fuse the right image's depth map too (sees past the left one's occlusions)
+    sgbm_disparities: int = 64  # a multiple of 16; the nearest depth is f·b / this (1.4 m for the sample's rig)
     sgbm_block: int = 5
     target_triangles: int = 150000  # decimation
     texture_size: int = 2048  # px, square texture atlas

@@ -24,41 +24,69 @@ def _disparity(sgbm, left: np.ndarray, right: np.ndarray, pad: int) -> np.ndarra
     return sgbm.compute(grow(left), grow(right))[:, pad:].astype(np.float32) / 16.0
 
 
+class PairDepth:
+    """Depth maps of rectified stereo pairs: SGBM, depth = f·b / disparity where the range along the pixel's ray is
+    within max_depth. With `right_depth`, each pair also gives the right image's depth map (SGBM on the mirrored
+    pair): the right camera sees past the left one's occlusions, which are the vertical faces seen from above."""
+
+    def __init__(self, rect: Rectifier, width: int, height: int, config: ReconstructConfig) -> None:
+        self.rect, self.config = rect, config
+        b = config.sgbm_block
+        self.sgbm = cv2.StereoSGBM_create(minDisparity=0, numDisparities=config.sgbm_disparities, blockSize=b,
+                                          P1=8 * 3 * b ** 2, P2=32 * 3 * b ** 2, uniquenessRatio=10,
+                                          speckleWindowSize=100, speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+        k = rect.K
+        u, v = np.meshgrid(np.arange(width), np.arange(height))
+        self.range_per_depth = np.sqrt(((u - k[0, 2]) / k[0, 0]) ** 2 + ((v - k[1, 2]) / k[1, 1]) ** 2 + 1.0)
+        self.right_from_left = np.eye(4)
+        self.right_from_left[0, 3] = rect.baseline  # rectified right camera: the rectified left moved by b along x
+
+    def _depth(self, disp: np.ndarray) -> np.ndarray:
+        depth = np.where(disp > 1.0, self.rect.K[0, 0] * self.rect.baseline / np.maximum(disp, 1e-6), 0.0)
+        depth[depth * self.range_per_depth > self.config.max_depth] = 0.0
+        return depth.astype(np.float32)
+
+    def views(self, left: np.ndarray, right: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """[(depth, image, 4 × 4 rectified-left ← view camera)] of one rectified pair."""
+        pad = self.config.sgbm_disparities
+        out = [(self._depth(_disparity(self.sgbm, left, right, pad)), left, np.eye(4))]
+        if self.config.right_depth:
+            mirrored = _disparity(self.sgbm, cv2.flip(right, 1), cv2.flip(left, 1), pad)
+            out.append((self._depth(cv2.flip(mirrored, 1)), right, self.right_from_left))
+        return out
+
+
 def fuse_stereo(images: ImageSet, sparse: SparseModel, config: ReconstructConfig, world_align=None) -> o3d.geometry.TriangleMesh:
-    """TSDF fusion of every registered pair's SGBM depth; world_align (4 × 4) maps the model into the output frame."""
+    """TSDF fusion of every registered pair's depth maps; world_align (4 × 4) maps the model into the output frame."""
     rect = Rectifier.from_calibrations(images.left, images.right, images.right_from_left)
-    r_rect, k_rect, baseline = rect.rect_from_left, rect.K, rect.baseline
-    f = k_rect[0, 0]
-    sgbm = cv2.StereoSGBM_create(minDisparity=0, numDisparities=config.sgbm_disparities, blockSize=config.sgbm_block,
-                                 P1=8 * 3 * config.sgbm_block ** 2, P2=32 * 3 * config.sgbm_block ** 2,
-                                 uniquenessRatio=10, speckleWindowSize=100, speckleRange=2,
-                                 mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+    depths = PairDepth(rect, images.left.width, images.left.height, config)
     device = o3d.core.Device("CPU:0")
     vbg = o3d.t.geometry.VoxelBlockGrid(attr_names=("tsdf", "weight", "color"), attr_dtypes=(o3d.core.float32,) * 3,
                                         attr_channels=((1), (1), (3)), voxel_size=config.voxel, block_resolution=16,
                                         block_count=50000, device=device)
-    intrinsic = o3d.core.Tensor(k_rect, o3d.core.float64)
+    intrinsic = o3d.core.Tensor(rect.K, o3d.core.float64)
     align = np.eye(4) if world_align is None else world_align
+    left_from_rect = np.eye(4)
+    left_from_rect[:3, :3] = rect.rect_from_left.T
     names = [n for n in images.names if n in sparse.world_from_left]
-    u, v = np.meshgrid(np.arange(images.left.width), np.arange(images.left.height))
-    range_per_depth = np.sqrt(((u - k_rect[0, 2]) / f) ** 2 + ((v - k_rect[1, 2]) / k_rect[1, 1]) ** 2 + 1.0)
+    trunc = config.tsdf_truncation
     with progress("fusing stereo depth", total=len(names)) as advance:
         for name in names:
             advance(1)
             left, right = rect.rectify(cv2.imread(str(images.root / "left" / name)),
                                        cv2.imread(str(images.root / "right" / name)))
-            disp = _disparity(sgbm, left, right, config.sgbm_disparities)
-            depth = np.where(disp > 1.0, f * baseline / np.maximum(disp, 1e-6), 0.0).astype(np.float32)
-            depth[depth * range_per_depth > config.max_depth] = 0.0  # max_depth bounds the range along each ray
-            if (depth > 0).sum() < MIN_DEPTH_PIXELS:
-                continue
-            world_from_rect = align @ sparse.world_from_left[name] @ np.block([[r_rect.T, np.zeros((3, 1))], [np.zeros((1, 3)), np.ones((1, 1))]])
-            extrinsic = o3d.core.Tensor(np.linalg.inv(world_from_rect), o3d.core.float64)
-            d_img = o3d.t.geometry.Image(o3d.core.Tensor(depth))
-            c_img = o3d.t.geometry.Image(o3d.core.Tensor(cv2.cvtColor(left, cv2.COLOR_BGR2RGB).astype(np.float32) / 255.0))
-            blocks = vbg.compute_unique_block_coordinates(d_img, intrinsic, extrinsic, 1.0, config.max_depth)
-            vbg.integrate(blocks, d_img, c_img, intrinsic, intrinsic, extrinsic, 1.0, config.max_depth)
-    return vbg.extract_triangle_mesh().to_legacy()
+            world_from_rect = align @ sparse.world_from_left[name] @ left_from_rect
+            for depth, image, rect_from_view in depths.views(left, right):
+                if (depth > 0).sum() < MIN_DEPTH_PIXELS:
+                    continue
+                extrinsic = o3d.core.Tensor(np.linalg.inv(world_from_rect @ rect_from_view), o3d.core.float64)
+                d_img = o3d.t.geometry.Image(o3d.core.Tensor(depth))
+                c_img = o3d.t.geometry.Image(o3d.core.Tensor(cv2.cvtColor(image, cv2.COLOR_BGR2RGB).astype(np.float32) / 255.0))
+                blocks = vbg.compute_unique_block_coordinates(d_img, intrinsic, extrinsic, 1.0, config.max_depth,
+                                                              trunc_voxel_multiplier=trunc)
+                vbg.integrate(blocks, d_img, c_img, intrinsic, intrinsic, extrinsic, 1.0, config.max_depth,
+                              trunc_voxel_multiplier=trunc)
+    return vbg.extract_triangle_mesh(weight_threshold=config.tsdf_weight_threshold).to_legacy()
 
 
 def mesh_from_points(sparse: SparseModel, world_align=None) -> o3d.geometry.TriangleMesh:

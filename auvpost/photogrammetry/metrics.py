@@ -1,6 +1,8 @@
 """Accuracy of a model against the truth, Tanks-and-Temples style: the model registered to the truth (similarity
 from the camera centres, refined by ICP), precision / recall / F-score at distance thresholds, DTU-style median
-accuracy and completeness — against the surfaces the cameras could see."""
+accuracy and completeness. Precision and accuracy measure the model against the whole true surface (a model point
+on a true surface is right whether or not the truth counts it as seen); recall and completeness measure the
+surfaces the cameras could see against the model."""
 
 from __future__ import annotations
 
@@ -56,10 +58,12 @@ def refine_registration(model_pts: np.ndarray, truth_pts: np.ndarray, max_distan
     return np.asarray(result.transformation)
 
 
-def evaluate(model: o3d.geometry.TriangleMesh, truth_pts: np.ndarray) -> dict:
-    """Distances both ways between the model's surface samples and the visible truth samples."""
+def evaluate(model: o3d.geometry.TriangleMesh, truth: o3d.geometry.TriangleMesh, truth_pts: np.ndarray) -> dict:
+    """Distances both ways: the model's surface samples to the true surface, the visible truth samples to the model."""
     mp = sample(model, _count(model))
-    acc, _ = cKDTree(truth_pts).query(mp, k=1)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(truth))
+    acc = scene.compute_distance(o3d.core.Tensor(mp.astype(np.float32))).numpy()
     comp, _ = cKDTree(mp).query(truth_pts, k=1)
     out = {"accuracy_median_m": float(np.median(acc)), "completeness_median_m": float(np.median(comp)),
            "precision": {}, "recall": {}, "fscore": {}}

@@ -17,7 +17,7 @@ from scipy.stats import chi2
 
 from auvpost.config import Config, as_dict
 from auvpost.errors import read_yaml
-from auvpost.geometry import transform_matrix
+from auvpost.geometry import project_to_camera, transform_matrix
 from auvpost.io.bag import DiveLog
 from auvpost.io.dive import DiveInput
 from auvpost.io.objects import ObjectModel, load_objects
@@ -80,11 +80,8 @@ def _apply(m: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 def _in_view(cam_pts: np.ndarray, rect: Rectifier, width: int, height: int, cfg: ReferenceConfig) -> np.ndarray:
     """Which points (rectified left frame) project inside both rectified images, in range."""
-    z = cam_pts[:, 2]
-    safe = np.where(z > 1e-6, z, 1e-6)
-    u = rect.K[0, 0] * cam_pts[:, 0] / safe + rect.K[0, 2]
-    v = rect.K[1, 1] * cam_pts[:, 1] / safe + rect.K[1, 2]
-    ur = u - rect.K[0, 0] * rect.baseline / safe
+    _, _, z, u, v = project_to_camera(cam_pts, np.eye(4), rect.K)
+    ur = u - rect.K[0, 0] * rect.baseline / np.where(z > 1e-9, z, 1e-9)
     m = cfg.image_margin
     return (z > 0.3) & (z <= cfg.max_range) & (u >= m) & (ur >= m) & (u < width - m) & (v >= m) & (v < height - m)
 
