@@ -38,8 +38,8 @@ class PairDepth:
         k = rect.K
         u, v = np.meshgrid(np.arange(width), np.arange(height))
         self.range_per_depth = np.sqrt(((u - k[0, 2]) / k[0, 0]) ** 2 + ((v - k[1, 2]) / k[1, 1]) ** 2 + 1.0)
-        self.right_from_left = np.eye(4)
-        self.right_from_left[0, 3] = rect.baseline  # rectified right camera: the rectified left moved by b along x
+        self.left_from_right = np.eye(4)
+        self.left_from_right[0, 3] = rect.baseline  # the rectified right camera sits at +b along the rectified left x
 
     def _depth(self, disp: np.ndarray) -> np.ndarray:
         depth = np.where(disp > 1.0, self.rect.K[0, 0] * self.rect.baseline / np.maximum(disp, 1e-6), 0.0)
@@ -52,7 +52,7 @@ class PairDepth:
         out = [(self._depth(_disparity(self.sgbm, left, right, pad)), left, np.eye(4))]
         if self.config.right_depth:
             mirrored = _disparity(self.sgbm, cv2.flip(right, 1), cv2.flip(left, 1), pad)
-            out.append((self._depth(cv2.flip(mirrored, 1)), right, self.right_from_left))
+            out.append((self._depth(cv2.flip(mirrored, 1)), right, self.left_from_right))
         return out
 
 
