@@ -66,10 +66,8 @@ def fuse_stereo(images: ImageSet, sparse: SparseModel, config: ReconstructConfig
                                         block_count=50000, device=device)
     intrinsic = o3d.core.Tensor(rect.K, o3d.core.float64)
     align = np.eye(4) if world_align is None else world_align
-    left_from_rect = np.eye(4)
-    left_from_rect[:3, :3] = rect.rect_from_left.T
     names = [n for n in images.names if n in sparse.world_from_left]
-    trunc = config.tsdf_truncation
+    trunc, left_from_rect = config.tsdf_truncation, rect.left_from_rect
     with progress("fusing stereo depth", total=len(names)) as advance:
         for name in names:
             advance(1)

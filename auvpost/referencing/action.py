@@ -390,7 +390,7 @@ def _reference_dive(log: DiveLog, sets: list[CpSet], rc: ReferenceConfig, truth:
     prior, then the frames left unreferenced near a referenced one under the tracking prior."""
     left, right, body_from_left, body_from_right = log.stereo_rig()
     rect = Rectifier.from_calibrations(left, right, np.linalg.inv(body_from_right) @ body_from_left)
-    left_from_rect = rigid(np.zeros(3), rect.rect_from_left.T)
+    left_from_rect = rect.left_from_rect
     rect_from_body = np.linalg.inv(body_from_left @ left_from_rect)
     track = log.nav_track()
     nav_sigma = rc.nav_sigma if rc.nav_sigma is not None else track.position_sigma()

@@ -44,6 +44,13 @@ class Rectifier:
                 cv2.initUndistortRectifyMap(right.K, right.D, r2, p2[:3, :3], size, cv2.CV_32FC1))
         return cls(maps[0], maps[1], np.asarray(p1[:3, :3], float), np.asarray(r1, float), float(-p2[0, 3] / p2[0, 0]))
 
+    @property
+    def left_from_rect(self) -> np.ndarray:
+        """4 × 4: left camera ← rectified left camera (a pure rotation)."""
+        out = np.eye(4)
+        out[:3, :3] = self.rect_from_left.T
+        return out
+
     def rectify(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return (cv2.remap(left, *self.left_maps, cv2.INTER_LINEAR), cv2.remap(right, *self.right_maps, cv2.INTER_LINEAR))
 

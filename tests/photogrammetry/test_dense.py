@@ -24,9 +24,7 @@ def test_left_and_right_depth_maps_lie_on_the_true_surface():
         depths = PairDepth(rect, left_cal.width, left_cal.height, ReconstructConfig())
         frame = next(iter(log.stereo(start=160, stop=161)))
     pos, quat, _ = track.interpolate(np.array([frame.t]))
-    left_from_rect = np.eye(4)
-    left_from_rect[:3, :3] = rect.rect_from_left.T
-    world_from_rect = transform_matrix(pos[0], quat[0]) @ body_from_left @ left_from_rect
+    world_from_rect = transform_matrix(pos[0], quat[0]) @ body_from_left @ rect.left_from_rect
     views = depths.views(*rect.rectify(frame.left, frame.right))
     assert len(views) == 2
     k = rect.K
