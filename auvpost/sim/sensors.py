@@ -15,6 +15,7 @@ from auvpost.sim.scene import Scene
 from auvpost.sim.texture import albedo
 
 SOUND_SPEED = 1500.0  # m/s
+MIN_FOOTPRINT_COS = 0.25  # grazing views: the footprint's stretch is capped at 4 ×
 
 
 class RayScene:
@@ -158,11 +159,13 @@ class StereoRenderer:
         hit = res["hit"]
         dist = np.where(hit, res["t"], 0.0)
         pts = origin + dirs[hit] * dist[hit, None]
-        col = np.zeros((len(dirs), 3))
-        col[hit] = albedo(pts, res["material"][hit], self.rays.seed)
         n = res["normal"][hit]
-        flip = np.sum(n * dirs[hit], axis=1) > 0
-        n[flip] *= -1
+        cos_incidence = np.sum(n * dirs[hit], axis=1)
+        n[cos_incidence > 0] *= -1
+        # a pixel's footprint on the surface: its angular size times range, stretched by the incidence
+        footprint = dist[hit] / self.left_cal.K[0, 0] / np.maximum(np.abs(cos_incidence), MIN_FOOTPRINT_COS)
+        col = np.zeros((len(dirs), 3))
+        col[hit] = albedo(pts, res["material"][hit], self.rays.seed, footprint)
         strobe = origin + quat_to_matrix(quat) @ np.array([0.0, 0.0, 0.3])
         to_light = strobe - pts
         d_light = np.linalg.norm(to_light, axis=1)

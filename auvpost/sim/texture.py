@@ -37,16 +37,30 @@ def value_noise(p: np.ndarray, seed: int) -> np.ndarray:
     return out
 
 
-def fbm(p: np.ndarray, *, seed: int, scale: float, octaves: int = 4) -> np.ndarray:
-    """Multi-octave noise in about [0, 1]; `scale` is the largest feature size in metres."""
+OCTAVE_RATIO = 2.03  # feature size of one octave over the next's (not 2, so that lattices do not line up)
+
+
+def resolved(feature: float, footprint: np.ndarray | None) -> np.ndarray | float:
+    """Share of a noise octave's contrast a pixel keeps: 1 where its features span 2 pixel footprints or more, 0 at
+    half a footprint or less (the pixel averages them out), smooth between. A point sample would alias them instead."""
+    if footprint is None:
+        return 1.0
+    x = np.clip((feature / footprint - 0.5) / 1.5, 0.0, 1.0)
+    return x * x * (3 - 2 * x)
+
+
+def fbm(p: np.ndarray, *, seed: int, scale: float, octaves: int = 4, footprint: np.ndarray | None = None) -> np.ndarray:
+    """Multi-octave noise in about [0, 1]; `scale` is the largest feature size in metres. With `footprint` (m on the
+    surface per pixel, one per point) the octaves a pixel cannot resolve fade to their mean (band-limited texture)."""
     total = np.zeros(len(p))
     amp, norm = 1.0, 0.0
     q = p / scale
     for o in range(octaves):
-        total += amp * value_noise(np.ascontiguousarray(q, dtype=np.float64), seed + 17 * o)
+        keep = resolved(scale / OCTAVE_RATIO ** o, footprint)
+        total += amp * (keep * value_noise(np.ascontiguousarray(q, dtype=np.float64), seed + 17 * o) + (1 - keep) * 0.5)
         norm += amp
         amp *= 0.5
-        q = q * 2.03
+        q = q * OCTAVE_RATIO
     return total / norm
 
 
@@ -63,25 +77,32 @@ MATERIALS = {
 }
 
 
-def albedo(points: np.ndarray, material: np.ndarray, seed: int) -> np.ndarray:
-    """(N, 3) BGR albedo in [0, 1] at surface points of the given material ids."""
+GRAIN_SCALE = 0.012  # m: the finest surface detail (sediment, marine growth, pitting), resolved only at close range
+GRAIN_CONTRAST = 0.6
+
+
+def albedo(points: np.ndarray, material: np.ndarray, seed: int, footprint: np.ndarray | None = None) -> np.ndarray:
+    """(N, 3) BGR albedo in [0, 1] at surface points of the given material ids, band-limited to each point's pixel
+    footprint (m) when given."""
     out = np.zeros((len(points), 3))
-    coarse = fbm(points, seed=seed, scale=1.5, octaves=3)
-    fine = fbm(points, seed=seed + 101, scale=0.12, octaves=3)
+    coarse = fbm(points, seed=seed, scale=1.5, octaves=3, footprint=footprint)
+    fine = fbm(points, seed=seed + 101, scale=0.12, octaves=3, footprint=footprint)
+    grain = GRAIN_CONTRAST * (fbm(points, seed=seed + 202, scale=GRAIN_SCALE, octaves=2, footprint=footprint) - 0.5)
     for mid, (name, colour) in MATERIALS.items():
         sel = material == mid
         if not np.any(sel):
             continue
-        c, f, p = coarse[sel], fine[sel], points[sel]
+        c, f, g, p = coarse[sel], fine[sel], grain[sel], points[sel]
+        fp = None if footprint is None else footprint[sel]
         base = np.asarray(colour)[None, :]
         if name in ("sand", "mud"):
             ripples = 0.5 + 0.5 * np.sin(p[:, 0] * 2.1 + 1.3 * np.sin(p[:, 1] * 0.7))
-            shade = 0.25 + 0.45 * c + 0.7 * f + 0.15 * ripples
+            shade = 0.25 + 0.45 * c + 0.7 * f + 0.15 * ripples + g
         elif name == "concrete":
-            shade = 0.45 + 0.3 * c + 0.45 * f
+            shade = 0.45 + 0.3 * c + 0.45 * f + g
         else:
-            rust = np.clip((fbm(p, seed=seed + 7, scale=0.4) - 0.55) * 4.0, 0.0, 1.0)[:, None]
-            shade = 0.5 + 0.25 * c + 0.4 * f
+            rust = np.clip((fbm(p, seed=seed + 7, scale=0.4, footprint=fp) - 0.55) * 4.0, 0.0, 1.0)[:, None]
+            shade = 0.5 + 0.25 * c + 0.4 * f + g
             base = base * (1 - rust) + np.asarray(MATERIALS[3][1])[None, :] * rust
             if name == "paint_hazard":  # hazard stripes: markings a matcher can lock onto
                 stripes = (np.floor((p[:, 0] + p[:, 1] + p[:, 2]) / 0.15) % 2 == 0)[:, None]
