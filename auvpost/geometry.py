@@ -48,9 +48,10 @@ def yaw_of(q: np.ndarray) -> np.ndarray:
 
 
 def transform_matrix(translation: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-    """4 × 4 homogeneous matrix of a translation and a (x, y, z, w) rotation."""
+    """4 × 4 homogeneous matrix of a translation and a rotation, as an (x, y, z, w) quaternion or a 3 × 3 matrix."""
+    rotation = np.asarray(rotation, float)
     out = np.eye(4)
-    out[:3, :3] = quat_to_matrix(rotation)
+    out[:3, :3] = rotation if rotation.shape == (3, 3) else quat_to_matrix(rotation)
     out[:3, 3] = translation
     return out
 

@@ -90,8 +90,7 @@ def from_dive(log, root: Path, config: ReconstructConfig, *, region: tuple[np.nd
                 outside += 1
                 continue
             cams = camera_poses(track, body_from_left, np.array([frame.t]), left)
-            pose = np.eye(4)
-            pose[:3, :3], pose[:3, 3] = cams.rotations[0], cams.centres[0]
+            pose = cams.world_from_camera(0)
             if region is not None and not _in_region(pose, left, *region, config.max_depth + config.region_margin):
                 outside += 1
                 continue

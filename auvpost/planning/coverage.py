@@ -11,7 +11,7 @@ import numpy as np
 import open3d as o3d
 from scipy import ndimage
 
-from auvpost.geometry import quat_to_matrix
+from auvpost.geometry import quat_to_matrix, transform_matrix
 from auvpost.io import decode
 from auvpost.io.nav import GapPolicy
 from auvpost.io.records import Role
@@ -35,6 +35,10 @@ class Cameras:
     K: np.ndarray
     width: int
     height: int
+
+    def world_from_camera(self, i: int) -> np.ndarray:
+        """4 × 4 pose of image i: world ← camera."""
+        return transform_matrix(self.centres[i], self.rotations[i])
 
 
 @dataclass

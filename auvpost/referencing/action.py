@@ -67,13 +67,6 @@ def cp_sets_of(objects: list[ObjectModel]) -> list[CpSet]:
     return out
 
 
-def rigid(translation: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-    """4 × 4 matrix of a translation and a 3 × 3 rotation."""
-    out = np.eye(4)
-    out[:3, :3], out[:3, 3] = rotation, translation
-    return out
-
-
 def _apply(m: np.ndarray, p: np.ndarray) -> np.ndarray:
     return p @ m[:3, :3].T + m[:3, 3]
 
@@ -412,7 +405,7 @@ def _reference_dive(log: DiveLog, sets: list[CpSet], rc: ReferenceConfig, truth:
                     yield frame, None
                     continue
                 cams = camera_poses(track, body_from_left, np.array([frame.t]), left)
-                yield frame, rigid(cams.centres[0], cams.rotations[0]) @ left_from_rect
+                yield frame, cams.world_from_camera(0) @ left_from_rect
 
     def cloud_of(frame):
         return lambda: stereo_cloud(frame.left, frame.right, rect, rc.stereo)

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from auvpost.geometry import transform_matrix
 from auvpost.referencing.errors import ReferencingError
 
 MIN_SPREAD = 1e-3  # the second principal spread over the first below this: points too close to a line
@@ -24,9 +25,7 @@ class Pose:
     @property
     def matrix(self) -> np.ndarray:
         """4 × 4: object ← cloud frame."""
-        out = np.eye(4)
-        out[:3, :3], out[:3, 3] = self.R, self.t
-        return out
+        return transform_matrix(self.t, self.R)
 
 
 def skew(v: np.ndarray) -> np.ndarray:
