@@ -27,6 +27,9 @@ class ReconstructConfig:
     right_depth: bool = True  # fuse the right image's depth map too (sees past the left one's occlusions)
     sgbm_disparities: int = 64  # a multiple of 16; the nearest depth is f·b / this (1.4 m for the sample's rig)
     sgbm_block: int = 5
+    sgbm_p1: float = 4.0  # SGBM smoothness penalties, × 3 channels × block²: a ±1 px disparity change between
+    sgbm_p2: float = 16.0  # neighbours, and any larger one (OpenCV's usual 8 and 32 flatten the textured surfaces)
+    sgbm_all_paths: bool = True  # aggregate along all 8 paths (MODE_HH) instead of the 3-way approximation
     target_triangles: int = 150000  # decimation
     texture_size: int = 2048  # px, square texture atlas
     crop_to_object: bool = True  # with `object`, keep the mesh within the object's box (+ region_margin)

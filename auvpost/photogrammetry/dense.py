@@ -32,9 +32,10 @@ class PairDepth:
     def __init__(self, rect: Rectifier, width: int, height: int, config: ReconstructConfig) -> None:
         self.rect, self.config = rect, config
         b = config.sgbm_block
+        mode = cv2.STEREO_SGBM_MODE_HH if config.sgbm_all_paths else cv2.STEREO_SGBM_MODE_SGBM_3WAY
         self.sgbm = cv2.StereoSGBM_create(minDisparity=0, numDisparities=config.sgbm_disparities, blockSize=b,
-                                          P1=8 * 3 * b ** 2, P2=32 * 3 * b ** 2, uniquenessRatio=10,
-                                          speckleWindowSize=100, speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+                                          P1=int(config.sgbm_p1 * 3 * b ** 2), P2=int(config.sgbm_p2 * 3 * b ** 2),
+                                          uniquenessRatio=10, speckleWindowSize=100, speckleRange=2, mode=mode)
         k = rect.K
         u, v = np.meshgrid(np.arange(width), np.arange(height))
         self.range_per_depth = np.sqrt(((u - k[0, 2]) / k[0, 0]) ** 2 + ((v - k[1, 2]) / k[1, 1]) ** 2 + 1.0)
