@@ -3,21 +3,19 @@
 from __future__ import annotations
 
 import numpy as np
-import open3d as o3d
 
 from auvpost.geometry import transform_matrix
 from auvpost.io.bag import DiveLog
 from auvpost.photogrammetry.config import ReconstructConfig
 from auvpost.photogrammetry.dense import PairDepth
-from auvpost.sim.navigation import load_trajectory
 from auvpost.vision.stereo import Rectifier
 from tests.conftest import SAMPLE
+from tests.helpers import scene_distance, truth_track
 
 
 def test_left_and_right_depth_maps_lie_on_the_true_surface():
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(o3d.io.read_triangle_mesh(str(SAMPLE / "truth" / "scene.ply"))))
-    track = load_trajectory(SAMPLE / "truth" / "trajectory.csv")
+    distance = scene_distance(SAMPLE)
+    track = truth_track(SAMPLE)
     with DiveLog(SAMPLE / "dive.mcap") as log:
         left_cal, right_cal, body_from_left, body_from_right = log.stereo_rig()
         rect = Rectifier.from_calibrations(left_cal, right_cal, np.linalg.inv(body_from_right) @ body_from_left)
@@ -34,8 +32,7 @@ def test_left_and_right_depth_maps_lie_on_the_true_surface():
         z = depth[v, u]
         cam = np.stack([(u - k[0, 2]) / k[0, 0] * z, (v - k[1, 2]) / k[1, 1] * z, z, np.ones_like(z)])
         world = (world_from_rect @ rect_from_view @ cam)[:3].T
-        dist = scene.compute_distance(o3d.core.Tensor(world.astype(np.float32))).numpy()
-        medians.append(np.median(dist))
+        medians.append(np.median(distance(world)))
         valid.append(len(z))
     # single-view stereo at 3–5 m with a 0.2 m baseline: a few centimetres; a wrong right-camera pose (the
     # baseline's sign, a missing mirror) would put the right map decimetres off

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from auvpost.sim.config import CameraConfig
+from auvpost.sim.sensors import calibrations
 from auvpost.sim.texture import GRAIN_SCALE, albedo, fbm, resolved
 
 
@@ -26,8 +28,8 @@ def test_fbm_keeps_every_octave_when_resolved_and_only_the_mean_when_not():
 
 
 def test_the_grain_shows_close_up_and_averages_out_far_away():
-    """Albedo differences between points a grain feature apart: large where the pixel resolves the grain (1.5 m),
-    as small as the coarser texture's alone where it does not (8 m)."""
+    """Albedo differences between points a grain feature apart, seen by the default camera: several times larger
+    where its pixels resolve the grain (1.5 m away) than where they do not (8 m)."""
     p = _points()
     q = p + np.array([GRAIN_SCALE, 0.0, 0.0])
     steel = np.ones(len(p), np.int64)
@@ -36,5 +38,6 @@ def test_the_grain_shows_close_up_and_averages_out_far_away():
         fp = np.full(len(p), footprint)
         return float(np.abs(albedo(p, steel, 1, fp) - albedo(q, steel, 1, fp)).mean())
 
-    close, far = contrast(1.5 / 457), contrast(8.0 / 457)
+    f = calibrations(CameraConfig())[0].K[0, 0]  # px: a pixel's footprint at range r is r / f
+    close, far = contrast(1.5 / f), contrast(8.0 / f)
     assert close > 3 * far
