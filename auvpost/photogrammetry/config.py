@@ -20,7 +20,9 @@ class ReconstructConfig:
     spatial_neighbors: int = 20  # images matched by navigation proximity (0: no spatial matching)
     spatial_max_distance: float = 6.0  # m between camera priors for spatial matching
     prior_sigma: float = 0.5  # m, σ of the navigation position priors
-    max_depth: float = 5.0  # m: range (along each viewing ray) of the stereo depth used for fusion
+    max_depth: float = 5.0  # m: the model covers the surfaces an image sees within this range (along its ray)
+    depth_margin: float = 0.5  # m: stereo depth is fused this much further, so that surfaces near the edge of the
+    # range get the observations the TSDF needs; the mesh is then cropped to what the images see within max_depth
     voxel: float = 0.02  # m, TSDF voxel edge
     tsdf_truncation: float = 6.0  # voxels: the TSDF band each side of a depth (wider bands merge thin parts)
     tsdf_weight_threshold: float = 3.0  # depth observations a surface needs to be meshed
@@ -30,6 +32,18 @@ class ReconstructConfig:
     sgbm_p1: float = 4.0  # SGBM smoothness penalties, × 3 channels × block²: a ±1 px disparity change between
     sgbm_p2: float = 16.0  # neighbours, and any larger one (OpenCV's usual 8 and 32 flatten the textured surfaces)
     sgbm_all_paths: bool = True  # aggregate along all 8 paths (MODE_HH) instead of the 3-way approximation
+    motion_stereo: bool = True  # refine each left depth map by SGBM with the frames before and after it along the
+    # track (a longer baseline than the rig's: finer depth on the far surfaces)
+    motion_min_baseline: float = 0.3  # m between the two stations: shorter adds little to the rig's baseline
+    motion_max_baseline: float = 1.2  # m: longer and the views differ too much for block matching
+    motion_max_angle: float = 15.0  # deg between the two optical axes
+    motion_max_extent: float = 1.5  # × the image size: a pair whose re-rectified images grow larger is skipped
     target_triangles: int = 150000  # decimation
     texture_size: int = 2048  # px, square texture atlas
     crop_to_object: bool = True  # with `object`, keep the mesh within the object's box (+ region_margin)
+
+    @property
+    def fusion_range(self) -> float:
+        """m: the range along each viewing ray of the stereo depth fused."""
+        return self.max_depth + self.depth_margin
+

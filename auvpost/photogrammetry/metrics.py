@@ -10,7 +10,7 @@ import numpy as np
 import open3d as o3d
 from scipy.spatial import cKDTree
 
-from auvpost.geometry import project_to_camera
+from auvpost.photogrammetry.visibility import seen_within
 
 TAUS = (0.01, 0.02, 0.05)
 SAMPLE_SPACING = 0.01  # m between truth samples
@@ -32,20 +32,7 @@ def visible_samples(truth: o3d.geometry.TriangleMesh, poses: list[np.ndarray], c
     if box is not None:
         truth = truth.crop(o3d.geometry.AxisAlignedBoundingBox(*box))
     pts = sample(truth, _count(truth))
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(truth))
-    seen = np.zeros(len(pts), bool)
-    for pose in poses:
-        c = pose[:3, 3]
-        v, dist, z, u, w = project_to_camera(pts, pose, cal.K)
-        cand = ~seen & (z > 0) & (u >= 0) & (u < cal.width) & (w >= 0) & (w < cal.height) & (dist <= max_depth)
-        idx = np.flatnonzero(cand)
-        if len(idx) == 0:
-            continue
-        rays = np.hstack([np.broadcast_to(c, (len(idx), 3)), v[idx] / dist[idx, None]]).astype(np.float32)
-        hit = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
-        seen[idx[hit >= dist[idx] - 0.005]] = True
-    return pts[seen]
+    return pts[seen_within(pts, truth, poses, cal, max_depth)]
 
 
 def refine_registration(model_pts: np.ndarray, truth_pts: np.ndarray, max_distance: float = 0.05) -> np.ndarray:

@@ -1,40 +1,71 @@
-"""The stereo depth maps that the TSDF fuses, back-projected with the true camera poses, against the true surface."""
+"""The stereo depth maps that the TSDF fuses (the rig's and motion stereo's), back-projected with the true camera
+poses, against the true surface."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from auvpost.geometry import transform_matrix
 from auvpost.io.bag import DiveLog
 from auvpost.photogrammetry.config import ReconstructConfig
-from auvpost.photogrammetry.dense import PairDepth
+from auvpost.photogrammetry.dense import MotionDepth, PairDepth
 from auvpost.vision.stereo import Rectifier
 from tests.conftest import SAMPLE
 from tests.helpers import scene_distance, truth_track
 
 
-def test_left_and_right_depth_maps_lie_on_the_true_surface():
-    distance = scene_distance(SAMPLE)
+@pytest.fixture(scope="module")
+def stations():
+    """Two consecutive frames of a photo pass (0.6 m apart), rectified, with their true poses (world ← rectified
+    left camera), and the rectifier."""
     track = truth_track(SAMPLE)
     with DiveLog(SAMPLE / "dive.mcap") as log:
         left_cal, right_cal, body_from_left, body_from_right = log.stereo_rig()
         rect = Rectifier.from_calibrations(left_cal, right_cal, np.linalg.inv(body_from_right) @ body_from_left)
-        depths = PairDepth(rect, left_cal.width, left_cal.height, ReconstructConfig())
-        frame = next(iter(log.stereo(start=160, stop=161)))
-    pos, quat, _ = track.interpolate(np.array([frame.t]))
-    world_from_rect = transform_matrix(pos[0], quat[0]) @ body_from_left @ rect.left_from_rect
-    views = depths.views(*rect.rectify(frame.left, frame.right))
+        frames = list(log.stereo(start=159.9, stop=161))[:2]
+    out = []
+    for frame in frames:
+        pos, quat, _ = track.interpolate(np.array([frame.t]))
+        world_from_rect = transform_matrix(pos[0], quat[0]) @ body_from_left @ rect.left_from_rect
+        out.append((*rect.rectify(frame.left, frame.right), world_from_rect))
+    return rect, out
+
+
+def _surface_distances(depth: np.ndarray, K: np.ndarray, world_from_view: np.ndarray, distance) -> np.ndarray:
+    v, u = np.nonzero(depth)
+    z = depth[v, u]
+    cam = np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z, np.ones_like(z)])
+    return distance((world_from_view @ cam)[:3].T)
+
+
+def test_left_and_right_depth_maps_lie_on_the_true_surface(stations):
+    rect, ((left, right, world_from_rect), _) = stations
+    distance = scene_distance(SAMPLE)
+    views = PairDepth(rect, ReconstructConfig()).views(left, right)
     assert len(views) == 2
-    k = rect.K
-    medians, valid = [], []
-    for depth, _, rect_from_view in views:
-        v, u = np.nonzero(depth)
-        z = depth[v, u]
-        cam = np.stack([(u - k[0, 2]) / k[0, 0] * z, (v - k[1, 2]) / k[1, 1] * z, z, np.ones_like(z)])
-        world = (world_from_rect @ rect_from_view @ cam)[:3].T
-        medians.append(np.median(distance(world)))
-        valid.append(len(z))
+    errors = [_surface_distances(depth, rect.K, world_from_rect @ rect_from_view, distance)
+              for depth, _, rect_from_view in views]
     # single-view stereo at 3–5 m with a 0.2 m baseline: a few centimetres; a wrong right-camera pose (the
     # baseline's sign, a missing mirror) would put the right map decimetres off
-    assert medians[0] < 0.03 and medians[1] < 0.03, medians
-    assert min(valid) > 0.1 * left_cal.width * left_cal.height  # this pair sees the object within max_depth
+    assert np.median(errors[0]) < 0.03 and np.median(errors[1]) < 0.03
+    assert min(len(e) for e in errors) > 0.1 * left.shape[0] * left.shape[1]  # the pair sees the object
+
+
+def test_motion_stereo_is_finer_than_the_rig_on_the_same_pixels(stations):
+    """The 0.6 m between consecutive frames against the rig's 0.2 m: depth σ ∝ z² / baseline."""
+    rect, ((left_a, right_a, pose_a), (left_b, _, pose_b)) = stations
+    assert 0.5 < np.linalg.norm(pose_b[:3, 3] - pose_a[:3, 3]) < 0.7
+    config = ReconstructConfig()
+    distance = scene_distance(SAMPLE)
+    motion = MotionDepth(rect.K, left_a.shape[1], left_a.shape[0], config)
+    depth_a, depth_b = motion.depths((left_a, pose_a), (left_b, pose_b), nearest=2.0)
+    rig = PairDepth(rect, config).views(left_a, right_a)[0][0]
+    both = (depth_a > 0) & (rig > 0)
+    assert both.sum() > 0.35 * (rig > 0).sum()  # 0.6 m further on, the second station shares ~half the view
+    fine = _surface_distances(np.where(both, depth_a, 0), rect.K, pose_a, distance)
+    coarse = _surface_distances(np.where(both, rig, 0), rect.K, pose_a, distance)
+    assert np.median(fine) < 0.6 * np.median(coarse), (np.median(fine), np.median(coarse))
+    # the second station's map is in its own camera: a wrong resampling would put it decimetres off
+    assert np.median(_surface_distances(depth_b, rect.K, pose_b, distance)) < 0.015
+    assert motion.depths((left_a, pose_a), (left_a, pose_a), nearest=2.0) is None  # no baseline, no motion stereo
