@@ -46,4 +46,3 @@ class ReconstructConfig:
     def fusion_range(self) -> float:
         """m: the range along each viewing ray of the stereo depth fused."""
         return self.max_depth + self.depth_margin
-

@@ -36,13 +36,17 @@ def _sgbm(config: ReconstructConfig, min_disparity: int, disparities: int):
                                  uniquenessRatio=10, speckleWindowSize=100, speckleRange=2, mode=mode)
 
 
-def _depth_from_disparity(disp: np.ndarray, focal_baseline: float, min_disparity: int, K: np.ndarray,
-                          max_depth: float) -> np.ndarray:
-    """depth = f·b / disparity where SGBM found one and the range along the pixel's ray is within max_depth."""
+def _range_per_depth(K: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """(H, W): range along each pixel's ray per unit depth."""
+    v, u = np.indices(shape)
+    return np.sqrt(((u - K[0, 2]) / K[0, 0]) ** 2 + ((v - K[1, 2]) / K[1, 1]) ** 2 + 1.0)
+
+
+def _depth_from_disparity(disp: np.ndarray, focal_baseline: float, min_disparity: int, range_per_depth: np.ndarray,
+                          max_range: float) -> np.ndarray:
+    """depth = f·b / disparity where SGBM found one and the range along the pixel's ray is within max_range."""
     depth = np.where(disp > max(min_disparity, 1.0), focal_baseline / np.maximum(disp, 1e-6), 0.0)
-    u, v = np.meshgrid(np.arange(disp.shape[1]), np.arange(disp.shape[0]))
-    range_per_depth = np.sqrt(((u - K[0, 2]) / K[0, 0]) ** 2 + ((v - K[1, 2]) / K[1, 1]) ** 2 + 1.0)
-    depth[depth * range_per_depth > max_depth] = 0.0
+    depth[depth * range_per_depth > max_range] = 0.0
     return depth.astype(np.float32)
 
 
@@ -54,11 +58,13 @@ class PairDepth:
     def __init__(self, rect: Rectifier, config: ReconstructConfig) -> None:
         self.rect, self.config = rect, config
         self.sgbm = _sgbm(config, 0, config.sgbm_disparities)
+        self.range_per_depth = _range_per_depth(rect.K, rect.left_maps[0].shape)
         self.left_from_right = np.eye(4)
         self.left_from_right[0, 3] = rect.baseline  # the rectified right camera sits at +b along the rectified left x
 
     def _depth(self, disp: np.ndarray) -> np.ndarray:
-        return _depth_from_disparity(disp, self.rect.K[0, 0] * self.rect.baseline, 0, self.rect.K, self.config.fusion_range)
+        return _depth_from_disparity(disp, self.rect.K[0, 0] * self.rect.baseline, 0, self.range_per_depth,
+                                     self.config.fusion_range)
 
     def views(self, left: np.ndarray, right: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """[(depth, image, 4 × 4 rectified-left ← view camera)] of one rectified pair."""
@@ -122,12 +128,13 @@ class MotionDepth:
         num = int(np.ceil((f * b / nearest - lo_d) / 16.0)) * 16
         sgbm, pad = _sgbm(cfg, lo_d, num), lo_d + num
         rows, cols = np.indices(masks[0].shape)
+        range_per_depth = _range_per_depth(K, masks[0].shape)
 
         def station_depth(disp: np.ndarray, k: int, sign: int) -> np.ndarray:
             """Station k's depth, where both the pixel and its match lie inside the warped images, resampled from the
             re-rectified camera into the station's own (same centre, so depth scales by the rays' z ratio)."""
             match = np.clip(np.rint(cols - sign * disp).astype(int), 0, size[0] - 1)
-            depth = _depth_from_disparity(disp, f * b, lo_d, K, cfg.fusion_range)
+            depth = _depth_from_disparity(disp, f * b, lo_d, range_per_depth, cfg.fusion_range)
             depth[~(masks[k] & masks[1 - k][rows, match])] = 0.0
             ray = homographies[k] @ self.pixels
             shape = self.size[::-1]
@@ -202,14 +209,14 @@ def fuse_stereo(images: ImageSet, sparse: SparseModel, config: ReconstructConfig
             left, right = rect.rectify(cv2.imread(str(images.root / "left" / name)),
                                        cv2.imread(str(images.root / "right" / name)))
             station = _Station(left, align @ sparse.world_from_left[name] @ rect.left_from_rect, depths.views(left, right))
-            if pending is not None:
+            if pending is not None and config.motion_stereo:
                 near = min(pending.nearest(), station.nearest())
                 nearest = max(rig_nearest, NEAR_MARGIN * near) if np.isfinite(near) else rig_nearest
-                pair = motion.depths((pending.left, pending.world_from_rect), (left, station.world_from_rect), nearest) \
-                    if config.motion_stereo else None
+                pair = motion.depths((pending.left, pending.world_from_rect), (left, station.world_from_rect), nearest)
                 if pair is not None:
                     pending.motion.append(pair[0])
                     station.motion.append(pair[1])
+            if pending is not None:
                 integrate(pending)
             pending = station
         if pending is not None:

@@ -12,9 +12,9 @@ OCCLUSION_TOLERANCE = 0.005  # m: a ray that hits the surface this close before 
 
 
 def seen_within(points: np.ndarray, surface: o3d.geometry.TriangleMesh, poses: list[np.ndarray], cal,
-                max_range: float, tolerance: float = OCCLUSION_TOLERANCE) -> np.ndarray:
+                max_range: float) -> np.ndarray:
     """(N,) bool: the points some camera (world ← camera poses, calibration cal) sees within max_range, with the
-    surface as the occluder where it lies more than `tolerance` before the point."""
+    surface as the occluder."""
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(surface))
     seen = np.zeros(len(points), bool)
@@ -26,5 +26,5 @@ def seen_within(points: np.ndarray, surface: o3d.geometry.TriangleMesh, poses: l
             continue
         rays = np.hstack([np.broadcast_to(pose[:3, 3], (len(idx), 3)), v[idx] / dist[idx, None]]).astype(np.float32)
         hit = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
-        seen[idx[hit >= dist[idx] - tolerance]] = True
+        seen[idx[hit >= dist[idx] - OCCLUSION_TOLERANCE]] = True
     return seen
