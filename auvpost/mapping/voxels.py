@@ -94,25 +94,20 @@ def _block_of(vx: int, vy: int, vz: int, keys, vals, block_keys, state) -> int:
     return n
 
 
-def _spread(v: int) -> int:
-    """Bits of v moved to every third position (Morton interleave)."""
-    return sum(((v >> i) & 1) << (3 * i) for i in range(BLOCK_BITS))
+# Voxels are stored in [x, y, z] order inside a block (index x·256 + y·16 + z): a step of the traversal moves the
+# index by a constant stride, and a block's words reshape straight to (16, 16, 16).
+_LOCAL_XYZ = np.stack(np.unravel_index(np.arange(BLOCK_VOXELS), (BLOCK,) * 3), axis=1).astype(np.int64)  # index → x, y, z
 
 
-# Voxels are stored in Morton (Z-) order inside a block: a 64-byte cache line then holds a 2 × 2 × 1 brick
-# instead of a 1-voxel-wide row, which halves the cache misses of rays and of consecutive pings.
-_MORTON = np.array([[_spread(v) << a for v in range(BLOCK)] for a in (2, 1, 0)], np.int64)
-_UNMORTON = np.array([[(i >> (3 * k + (2 - a))) & 1 for a in range(3)] for i in range(BLOCK_VOXELS) for k in range(BLOCK_BITS)],
-                     np.int64).reshape(BLOCK_VOXELS, BLOCK_BITS, 3)
-_UNMORTON = (_UNMORTON << np.arange(BLOCK_BITS)[None, :, None]).sum(axis=1)  # (4096, 3): local x, y, z
-_XYZ_TO_MORTON = np.empty(BLOCK_VOXELS, np.int64)  # [x·256 + y·16 + z] → Morton index
-_XYZ_TO_MORTON[_UNMORTON[:, 0] * BLOCK * BLOCK + _UNMORTON[:, 1] * BLOCK + _UNMORTON[:, 2]] = np.arange(BLOCK_VOXELS)
+@numba.njit(cache=True, inline="always")
+def _linear(lx: int, ly: int, lz: int) -> int:
+    return (lx << (2 * BLOCK_BITS)) | (ly << BLOCK_BITS) | lz
 
 
 @numba.njit(cache=True, inline="always")
 def _local(vx: int, vy: int, vz: int) -> int:
     m = BLOCK - 1
-    return _MORTON[0, vx & m] | _MORTON[1, vy & m] | _MORTON[2, vz & m]
+    return _linear(vx & m, vy & m, vz & m)
 
 
 LO_SCALE = 2048.0  # fixed-point steps per unit of log-odds
@@ -173,29 +168,42 @@ def _integrate(origins, ends, hits, scan_starts, first_scan, scan_id0, inv_res, 
             tmy = ((vy + 1 - oy) if dy > 0 else (oy - vy)) * tdy if dy != 0 else inf
             tmz = ((vz + 1 - oz) if dz > 0 else (oz - vz)) * tdz if dz != 0 else inf
             steps = abs(ex - vx) + abs(ey - vy) + abs(ez - vz)
-            cb = -1
-            cbx = cby = cbz = -(1 << 40)
-            for _ in range(steps):
-                bx, by, bz = vx >> BLOCK_BITS, vy >> BLOCK_BITS, vz >> BLOCK_BITS
-                if bx != cbx or by != cby or bz != cbz:
-                    cb = _block_of(vx, vy, vz, keys, vals, block_keys, state)
-                    if cb < 0:
-                        return s
-                    cbx, cby, cbz = bx, by, bz
-                _update(cb, _local(vx, vy, vz), scan, l_miss, lo, hi, cells)
-                if tmx < tmy:
-                    if tmx < tmz:
+            if steps > 0:  # the voxels from the origin's up to the one before the end's
+                cb = _block_of(vx, vy, vz, keys, vals, block_keys, state)
+                if cb < 0:
+                    return s
+                m = BLOCK - 1
+                lx, ly, lz = vx & m, vy & m, vz & m
+                li = _linear(lx, ly, lz)
+                _update(cb, li, scan, l_miss, lo, hi, cells)
+                for _ in range(steps - 1):
+                    # one step along one axis: the in-block index follows by a stride, and the block is looked up
+                    # only when the step leaves it
+                    if tmx < tmy and tmx < tmz:
                         vx += sx
                         tmx += tdx
+                        lx += sx
+                        li += sx * BLOCK * BLOCK
+                        crossed = (lx & ~m) != 0
+                    elif tmy < tmz:
+                        vy += sy
+                        tmy += tdy
+                        ly += sy
+                        li += sy * BLOCK
+                        crossed = (ly & ~m) != 0
                     else:
                         vz += sz
                         tmz += tdz
-                elif tmy < tmz:
-                    vy += sy
-                    tmy += tdy
-                else:
-                    vz += sz
-                    tmz += tdz
+                        lz += sz
+                        li += sz
+                        crossed = (lz & ~m) != 0
+                    if crossed:
+                        cb = _block_of(vx, vy, vz, keys, vals, block_keys, state)
+                        if cb < 0:
+                            return s
+                        lx, ly, lz = vx & m, vy & m, vz & m
+                        li = _linear(lx, ly, lz)
+                    _update(cb, li, scan, l_miss, lo, hi, cells)
             if not hits[r]:  # a clearing beam with no return also clears its last voxel
                 b = _block_of(ex, ey, ez, keys, vals, block_keys, state)
                 if b < 0:
@@ -244,7 +252,7 @@ def _table_size(blocks: int) -> int:
 class VoxelMap:
     """The sparse log-odds map. ``integrate`` takes world-frame rays grouped in scans (pings).
 
-    ``cells[b, i]`` holds voxel i (Morton order) of pool block b as one word: scan id << 16 | int16 log-odds.
+    ``cells[b, i]`` holds voxel i ([x, y, z] order) of pool block b as one word: scan id << 16 | int16 log-odds.
     """
 
     def __init__(self, resolution: float, model: SensorModel, *, initial_blocks: int = 1 << 16) -> None:
@@ -312,14 +320,14 @@ class VoxelMap:
     def blocks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(block coordinates (B, 3), log-odds (B, 16, 16, 16) float32 indexed [x, y, z], observed mask)."""
         n = self.block_count
-        words = self.cells[:n][:, _XYZ_TO_MORTON]
+        words = self.cells[:n]
         shape = (n, BLOCK, BLOCK, BLOCK)
         lo = (words & 0xFFFF).astype(np.uint16).view(np.int16).astype(np.float32) / np.float32(LO_SCALE)
         return self.block_keys[:n].copy(), lo.reshape(shape), (words >> 16 != 0).reshape(shape)
 
     def known_voxels(self) -> tuple[np.ndarray, np.ndarray]:
         """(ijk (N, 3) int64 voxel indices, log-odds (N,) float32) of every voxel any beam observed."""
-        return _known(self.block_keys, self.cells, self.block_count, _UNMORTON)
+        return _known(self.block_keys, self.cells, self.block_count, _LOCAL_XYZ)
 
     def centers(self, ijk: np.ndarray) -> np.ndarray:
         return (np.asarray(ijk) + 0.5) * self.resolution
@@ -336,10 +344,8 @@ class VoxelMap:
         n = len(block_keys)
         vm = cls(resolution, model, initial_blocks=max(8, n))
         vm.block_keys[:n] = block_keys
-        u = _UNMORTON
-        flat = u[:, 0] * BLOCK * BLOCK + u[:, 1] * BLOCK + u[:, 2]  # Morton index → [x, y, z] index
-        q = np.round(np.asarray(logodds, np.float64).reshape(n, -1)[:, flat] * LO_SCALE).astype(np.int64) & 0xFFFF
-        vm.cells[:n] = np.where(known.reshape(n, -1)[:, flat], (1 << 16) | q, 0).astype(np.uint32)
+        q = np.round(np.asarray(logodds, np.float64).reshape(n, -1) * LO_SCALE).astype(np.int64) & 0xFFFF
+        vm.cells[:n] = np.where(known.reshape(n, -1), (1 << 16) | q, 0).astype(np.uint32)
         vm._n[0] = n
         vm._keys, vm._vals = _rehash(vm.block_keys, n, vm._keys.shape[0])
         vm.scans = 1
@@ -390,7 +396,7 @@ def _lookup(ijk, keys, vals, cells):
 
 
 @numba.njit(cache=True)
-def _known(block_keys, cells, n, unmorton):
+def _known(block_keys, cells, n, local_xyz):
     count = 0
     for b in range(n):
         for i in range(BLOCK_VOXELS):
@@ -404,7 +410,7 @@ def _known(block_keys, cells, n, unmorton):
             w = cells[b, i]
             if (w >> 16) != 0:
                 for a in range(3):
-                    ijk[c, a] = block_keys[b, a] * BLOCK + unmorton[i, a]
+                    ijk[c, a] = block_keys[b, a] * BLOCK + local_xyz[i, a]
                 lo[c] = _q(w) / LO_SCALE
                 c += 1
     return ijk, lo
