@@ -259,9 +259,13 @@ class NextBestView:
         if not clear(a, view.position):
             safe = g.clearance >= self.config.scan.safety_distance
             if floor < self.config.scan.safety_distance:  # room to back off from where the vehicle is
-                idx = np.indices(safe.shape).reshape(3, -1).T
-                near = np.linalg.norm(g.centre(idx) - a, axis=1) <= self.config.scan.safety_distance
-                safe.reshape(-1)[near] |= g.clearance.reshape(-1)[near] >= floor
+                reach = self.config.scan.safety_distance
+                here = g.index(a[None])[0]
+                r = int(np.ceil(reach / g.resolution)) + 1  # the cells within reach lie in this box around the vehicle
+                lo, hi = np.maximum(here - r, 0), np.minimum(here + r + 1, safe.shape)
+                box = np.indices(np.maximum(hi - lo, 0)).reshape(3, -1).T + lo
+                near = tuple(box[np.linalg.norm(g.centre(box) - a, axis=1) <= reach].T)
+                safe[near] |= g.clearance[near] >= floor
             cells = _astar(safe, g.index(a[None])[0], g.index(view.position[None])[0])
             if len(cells) == 0:
                 return None
