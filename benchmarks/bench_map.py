@@ -5,7 +5,8 @@
 The rays are those of a simulated survey (default: the sample dive, ≥ 100,000 beams), built once through
 auvpost's ray builder (eq. 1, per-beam poses) and given to both mappers per ping, from the ping's sensor origin.
 OctoMap inserts each ping with insertPointCloud(lazy_eval=True) and one updateInnerOccupancy() at the end, its
-fastest use. Each mapper runs in its own process on one core, so peak memory is its own. Prints rays/s, peak
+fastest use. Each mapper runs three times, each in its own process on one core (so peak memory is its own), and
+its fastest run counts. Prints rays/s, peak
 memory and the agreement (share of voxels known to both with the same occupied/free state) at 0.1 m and
 0.25 m; last line ratio_vs_octomap_0.1m=X (goal ≥ 30).
 """
@@ -14,7 +15,6 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
-import resource
 import sys
 import time
 from pathlib import Path
@@ -43,9 +43,16 @@ def survey_rays(dive: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.array(origins), np.concatenate(ends), np.array(starts)
 
 
-def _rss_mb() -> float:
+def _status_mb(field: str) -> float:
     with open(f"/proc/{os.getpid()}/status") as fh:
-        return next(int(line.split()[1]) for line in fh if line.startswith("VmRSS")) / 1024
+        return next(int(line.split()[1]) for line in fh if line.startswith(field)) / 1024
+
+
+def _reset_peak() -> float:
+    """Reset the process's peak RSS to its current RSS (Linux clear_refs 5) and return the current RSS, MB."""
+    with open(f"/proc/{os.getpid()}/clear_refs", "w") as fh:
+        fh.write("5")
+    return _status_mb("VmRSS")
 
 
 def _run(engine: str, res: float, origins, ends, starts, queue) -> None:
@@ -59,38 +66,48 @@ def _run(engine: str, res: float, origins, ends, starts, queue) -> None:
         warm.integrate(np.repeat(origins[:1], 10, 0), ends[:10], np.ones(10, bool), np.array([0, 10]))
         ray_origins = np.repeat(origins, np.diff(starts), axis=0)  # the same rays, as arrays (input, not map)
         hits = np.ones(n_rays, bool)
-        base = _rss_mb()
+        base = _reset_peak()
         t0 = time.perf_counter()
         vm = VoxelMap(res, model)
         vm.integrate(ray_origins, ends, hits, starts)
         seconds = time.perf_counter() - t0
-        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024 - base
+        peak = _status_mb("VmHWM") - base
         ijk, lo = vm.known_voxels()
         result = {"ijk": ijk, "occupied": lo > 0.0}
     else:
         import pyoctomap
-        base = _rss_mb()
+        base = _reset_peak()
         tree = pyoctomap.OcTree(res)
         t0 = time.perf_counter()
         for p in range(len(origins)):
             tree.insertPointCloud(ends[starts[p]:starts[p + 1]], origins[p], lazy_eval=True)
         tree.updateInnerOccupancy()
         seconds = time.perf_counter() - t0
-        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024 - base
+        peak = _status_mb("VmHWM") - base
         path = f"/tmp/bench_octomap_{os.getpid()}.bt"
         tree.writeBinary(path)
         result = {"bt": path}
     queue.put({"seconds": seconds, "rays_per_s": n_rays / seconds, "peak_mb": peak, **result})
 
 
+REPEATS = 3  # each mapper runs this many times, each in a fresh process; the fastest run counts (timeit's rule)
+
+
 def run_isolated(engine: str, res: float, origins, ends, starts) -> dict:
-    ctx = mp.get_context("fork")
-    queue = ctx.Queue()
-    proc = ctx.Process(target=_run, args=(engine, res, origins, ends, starts, queue))
-    proc.start()
-    out = queue.get()
-    proc.join()
-    return out
+    """The fastest of REPEATS runs of one mapper, each in a fresh process (so peak memory is that run's own)."""
+    ctx = mp.get_context("spawn")  # a fresh interpreter: no heap inherited from this one to allocate from
+    runs = []
+    for _ in range(REPEATS):
+        queue = ctx.Queue()
+        proc = ctx.Process(target=_run, args=(engine, res, origins, ends, starts, queue))
+        proc.start()
+        runs.append(queue.get())
+        proc.join()
+    best = min(runs, key=lambda r: r["seconds"])
+    for r in runs:
+        if r is not best and "bt" in r:
+            os.unlink(r["bt"])
+    return best
 
 
 def agreement(ours: dict, octomap_bt: str, res: float, sample: int = 200_000) -> float:
