@@ -4,6 +4,7 @@ marching cubes; or, for mono images, Poisson over the SfM points. Memory follows
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import cv2
 import numpy as np
@@ -155,8 +156,10 @@ class _Station:
     rig: list  # PairDepth.views
     motion: list = field(default_factory=list)  # depth maps in the rectified left camera
 
+    @cached_property
     def nearest(self) -> float:
-        """m: the rig's nearest depth in view (1st percentile), infinite when it has too few."""
+        """m: the rig's nearest depth in view (1st percentile), infinite when it has too few; computed once, though
+        each station is paired twice (with the frame before it and the one after)."""
         depth = self.rig[0][0]
         return float(np.percentile(depth[depth > 0], 1)) if (depth > 0).sum() >= MIN_DEPTH_PIXELS else np.inf
 
@@ -210,7 +213,7 @@ def fuse_stereo(images: ImageSet, sparse: SparseModel, config: ReconstructConfig
                                        cv2.imread(str(images.root / "right" / name)))
             station = _Station(left, align @ sparse.world_from_left[name] @ rect.left_from_rect, depths.views(left, right))
             if pending is not None and config.motion_stereo:
-                near = min(pending.nearest(), station.nearest())
+                near = min(pending.nearest, station.nearest)
                 nearest = max(rig_nearest, NEAR_MARGIN * near) if np.isfinite(near) else rig_nearest
                 pair = motion.depths((pending.left, pending.world_from_rect), (left, station.world_from_rect), nearest)
                 if pair is not None:
