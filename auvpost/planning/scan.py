@@ -258,15 +258,15 @@ class NextBestView:
         corners = [a, view.position]
         if not clear(a, view.position):
             safe = g.clearance >= self.config.scan.safety_distance
+            here = g.index(a[None])[0]
             if floor < self.config.scan.safety_distance:  # room to back off from where the vehicle is
                 reach = self.config.scan.safety_distance
-                here = g.index(a[None])[0]
                 r = int(np.ceil(reach / g.resolution)) + 1  # the cells within reach lie in this box around the vehicle
                 lo, hi = np.maximum(here - r, 0), np.minimum(here + r + 1, safe.shape)
                 box = np.indices(np.maximum(hi - lo, 0)).reshape(3, -1).T + lo
                 near = tuple(box[np.linalg.norm(g.centre(box) - a, axis=1) <= reach].T)
                 safe[near] |= g.clearance[near] >= floor
-            cells = _astar(safe, g.index(a[None])[0], g.index(view.position[None])[0])
+            cells = _astar(safe, here, g.index(view.position[None])[0])
             if len(cells) == 0:
                 return None
             pts = [a] + [g.centre(c) for c in cells[1:-1]] + [view.position]
