@@ -5,10 +5,9 @@
 The rays are those of a simulated survey (default: the sample dive, ≥ 100,000 beams), built once through
 auvpost's ray builder (eq. 1, per-beam poses) and given to both mappers per ping, from the ping's sensor origin.
 OctoMap inserts each ping with insertPointCloud(lazy_eval=True) and one updateInnerOccupancy() at the end, its
-fastest use. Each mapper runs three times, each in its own process on one core (so peak memory is its own), and
-its fastest run counts. Prints rays/s, peak
-memory and the agreement (share of voxels known to both with the same occupied/free state) at 0.1 m and
-0.25 m; last line ratio_vs_octomap_0.1m=X (goal ≥ 30).
+fastest use. Each mapper runs three times, each in a fresh process on one core (so peak memory is its own), and
+its fastest run counts. Prints rays/s, peak memory and the agreement (share of voxels known to both with the same
+occupied/free state) at 0.1 m and 0.25 m; last line ratio_vs_octomap_0.1m=X (goal ≥ 30).
 """
 
 from __future__ import annotations
