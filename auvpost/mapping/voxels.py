@@ -1,11 +1,12 @@
 """A sparse, chunked log-odds voxel map with exact 3D ray traversal (Amanatides–Woo), compiled with numba.
 
 Space is cut into blocks of 16³ voxels on the global grid floor(p / resolution) (the grid OctoMap uses).
-Blocks live in a pool indexed by an open-addressing hash table, so memory follows the observed volume.
+Blocks live in a pool indexed by an open-addressing hash table, so memory follows the observed volume; voxel
+coordinates are packed in 21-bit fields, so the map reaches ±REACH voxels from the frame's origin (±104 km at 0.1 m).
 Each voxel is one 32-bit word: its log-odds in fixed point (int16, steps of 1/2048 — finer than any sensor model
-needs, inside the clamping bounds) and the 16-bit id of the last scan that updated it (0 = never observed). Updates follow OctoMap's
-insertPointCloud: per scan, every voxel holding a return is updated once as a hit, and every other voxel any
-beam of the scan crossed is updated once as a miss. Re-running a partly applied scan changes nothing, which
+needs, inside the clamping bounds) and the 16-bit id of the last scan that updated it (0 = never observed). Updates
+follow OctoMap's insertPointCloud: per scan, every voxel holding a return is updated once as a hit, and every other
+voxel any beam of the scan crossed is updated once as a miss. Re-running a partly applied scan changes nothing, which
 lets the kernel stop when the pool is full and resume after it has grown.
 """
 
@@ -17,10 +18,12 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from auvpost.mapping.errors import MappingError
+
 BLOCK_BITS = 4
 BLOCK = 1 << BLOCK_BITS  # voxels per block edge
 BLOCK_VOXELS = BLOCK ** 3
-_OFF = 1 << 20  # block coordinates are packed as 21-bit unsigned fields
+_OFF = 1 << 20  # voxel coordinates are packed as 21-bit unsigned fields
 _EMPTY = np.int64(-1)
 
 
@@ -42,17 +45,33 @@ class SensorModel:
         return cls(logodds(p_hit), logodds(p_miss), logodds(clamp_min), logodds(clamp_max))
 
 
+# A voxel is named by one int64: its coordinates + _OFF packed as 21-bit fields, x in bits 42–62, y in 21–41, z in
+# 0–20. A step of the traversal is one addition (±2⁴², ±2²¹, ±1), and a voxel's block is its key with the low 4 bits
+# of each field cleared: the key of the block's first voxel, which is what the hash table holds.
+_FIELD = (1 << 21) - 1
+_IN_BLOCK = (BLOCK - 1) * ((1 << 42) | (1 << 21) | 1)  # the in-block bits of each field
+REACH = _OFF - BLOCK  # voxels from the origin the map can hold, either way along each axis
+
+
 @numba.njit(cache=True, inline="always")
-def _pack(bx: int, by: int, bz: int) -> int:
-    return ((bx + _OFF) << 42) | ((by + _OFF) << 21) | (bz + _OFF)
+def _voxel_key(vx: int, vy: int, vz: int) -> int:
+    return ((vx + _OFF) << 42) | ((vy + _OFF) << 21) | (vz + _OFF)
+
+
+@numba.njit(cache=True, inline="always")
+def _local(key: int) -> int:
+    """Index of the voxel inside its block: [x, y, z] order, x·256 + y·16 + z."""
+    return ((key >> 34) & 0xF00) | ((key >> 17) & 0xF0) | (key & 0xF)
 
 
 @numba.njit(cache=True, inline="always")
 def _slot(key: int, mask: int) -> int:
-    return ((key * 0x9E3779B97F4A7C15) >> 17) & mask
+    # fold the x field (bits 42–62) down before the multiplicative hash, and take the product's middle bits,
+    # which depend on every field: slots from the low bits alone ignore x and make probe chains ~15 long
+    return (((key ^ (key >> 31)) * 0x9E3779B97F4A7C15) >> 32) & mask
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _find(keys: np.ndarray, vals: np.ndarray, key: int) -> int:
     mask = keys.shape[0] - 1
     s = _slot(key, mask)
@@ -75,39 +94,34 @@ def _insert(keys: np.ndarray, vals: np.ndarray, key: int, val: int) -> None:
     vals[s] = val
 
 
-@numba.njit(cache=True)
-def _block_of(vx: int, vy: int, vz: int, keys, vals, block_keys, state) -> int:
-    """Pool index of the block holding the voxel, allocating it; −1 when the pool or table is full."""
-    bx, by, bz = vx >> BLOCK_BITS, vy >> BLOCK_BITS, vz >> BLOCK_BITS
-    key = _pack(bx, by, bz)
-    b = _find(keys, vals, key)
+# The lookups are inlined into the kernels: a call between compiled functions costs more than the lookup itself
+# (the arrays passed are reference-counted on every call). Only the rare allocation of a new block is a call.
+@numba.njit(cache=True, inline="always")
+def _block_of(key: int, keys, vals, block_keys, state) -> int:
+    """Pool index of the block holding the voxel `key`, allocating it; −1 when the pool or table is full."""
+    block = key & ~_IN_BLOCK
+    b = _find(keys, vals, block)
     if b >= 0:
         return b
+    return _allocate(block, keys, vals, block_keys, state)
+
+
+@numba.njit(cache=True)
+def _allocate(block: int, keys, vals, block_keys, state) -> int:
     n = state[0]
     if n >= block_keys.shape[0] or 2 * (n + 1) > keys.shape[0]:
         return -1
-    _insert(keys, vals, key, n)
-    block_keys[n, 0] = bx
-    block_keys[n, 1] = by
-    block_keys[n, 2] = bz
+    _insert(keys, vals, block, n)
+    block_keys[n, 0] = (((block >> 42) & _FIELD) - _OFF) >> BLOCK_BITS
+    block_keys[n, 1] = (((block >> 21) & _FIELD) - _OFF) >> BLOCK_BITS
+    block_keys[n, 2] = ((block & _FIELD) - _OFF) >> BLOCK_BITS
     state[0] = n + 1
     return n
 
 
-# Voxels are stored in [x, y, z] order inside a block (index x·256 + y·16 + z): a step of the traversal moves the
-# index by a constant stride, and a block's words reshape straight to (16, 16, 16).
+# Voxels are stored in [x, y, z] order inside a block (index x·256 + y·16 + z), so a block's words reshape straight
+# to (16, 16, 16).
 _LOCAL_XYZ = np.stack(np.unravel_index(np.arange(BLOCK_VOXELS), (BLOCK,) * 3), axis=1).astype(np.int64)  # index → x, y, z
-
-
-@numba.njit(cache=True, inline="always")
-def _linear(lx: int, ly: int, lz: int) -> int:
-    return (lx << (2 * BLOCK_BITS)) | (ly << BLOCK_BITS) | lz
-
-
-@numba.njit(cache=True, inline="always")
-def _local(vx: int, vy: int, vz: int) -> int:
-    m = BLOCK - 1
-    return _linear(vx & m, vy & m, vz & m)
 
 
 LO_SCALE = 2048.0  # fixed-point steps per unit of log-odds
@@ -122,20 +136,77 @@ def _q(word) -> int:
 
 
 @numba.njit(cache=True, inline="always")
-def _update(b: int, li: int, scan: int, dq: int, qlo: int, qhi: int, cells) -> None:
+def _update(flat, i: int, scan: int, dq: int, qlo: int, qhi: int) -> None:
+    """Add dq to cell i (of the flattened pool) unless this scan already updated it; clamp to [qlo, qhi]."""
     # branch-free: a voxel already updated in this scan gets +0 (a data-dependent branch here costs 3×)
-    w = cells[b, li]
+    w = flat[i]
     fresh = (w >> 16) != scan
     q = _q(w) + (dq if fresh else 0)
     q = min(max(q, qlo), qhi)
-    cells[b, li] = np.uint32((scan << 16) | (q & 0xFFFF))
+    flat[i] = np.uint32((scan << 16) | (q & 0xFFFF))
+
+
+@numba.njit(cache=True, inline="always")
+def _axis_start(o: float, e: float):
+    """Amanatides–Woo start along one axis (voxel units): first voxel, step sign, parameter of the first boundary
+    crossing and spacing of crossings (in units of the segment), and the voxels crossed along it."""
+    d = e - o
+    first = int(np.floor(o))
+    if d == 0:
+        return first, 1, 1e30, 1e30, 0
+    t_delta = abs(1.0 / d)
+    t_max = ((first + 1 - o) if d > 0 else (o - first)) * t_delta
+    return first, (1 if d > 0 else -1), t_max, t_delta, abs(int(np.floor(e)) - first)
+
+
+@numba.njit(cache=True, inline="always")
+def _start_beams(origins, ends, hits, r0: int, n: int, inv_res: float, voxel, gx, gy, gz, tx, ty, tz, dx, dy, dz,
+                 left) -> None:
+    """Traversal state of the scan's beams r0 … r0 + n − 1: voxel key and its step along each axis, next boundary
+    crossings and their spacing; and the number of voxels each clears."""
+    for j in range(n):
+        r = r0 + j
+        vx, sx, tx[j], dx[j], cx = _axis_start(origins[r, 0] * inv_res, ends[r, 0] * inv_res)
+        vy, sy, ty[j], dy[j], cy = _axis_start(origins[r, 1] * inv_res, ends[r, 1] * inv_res)
+        vz, sz, tz[j], dz[j], cz = _axis_start(origins[r, 2] * inv_res, ends[r, 2] * inv_res)
+        voxel[j] = _voxel_key(vx, vy, vz)
+        gx[j], gy[j], gz[j] = sx << 42, sy << 21, sz
+        # the voxels from the origin's up to the one before the end's; a clearing beam (no return) clears its end too
+        left[j] = cx + cy + cz + (0 if hits[r] else 1)
+
+
+@numba.njit(cache=True, inline="always")
+def _advance(a: int, b: int, voxel, gx, gy, gz, tx, ty, tz, dx, dy, dz) -> None:
+    """Move beams a … b − 1 one voxel along the axis whose boundary comes first (branch-free, so it vectorizes)."""
+    for j in range(np.uint64(a), np.uint64(b)):  # unsigned: no negative-index wraparound to keep LLVM from vectorizing
+        on_x = (tx[j] < ty[j]) & (tx[j] < tz[j])
+        on_y = ~on_x & (ty[j] < tz[j])
+        on_z = ~(on_x | on_y)
+        tx[j] = tx[j] + dx[j] if on_x else tx[j]
+        ty[j] = ty[j] + dy[j] if on_y else ty[j]
+        tz[j] = tz[j] + dz[j] if on_z else tz[j]
+        voxel[j] = voxel[j] + (gx[j] if on_x else 0) + (gy[j] if on_y else 0) + (gz[j] if on_z else 0)  # (vectorizes)
 
 
 @numba.njit(cache=True)
 def _integrate(origins, ends, hits, scan_starts, first_scan, scan_id0, inv_res, l_hit, l_miss, lo, hi,
                keys, vals, block_keys, cells, state) -> int:
-    """Apply scans first_scan.. (rays scan_starts[s]:scan_starts[s+1]); returns the scan it stopped at."""
+    """Apply scans first_scan.. (rays scan_starts[s]:scan_starts[s+1]); returns the scan it stopped at.
+
+    A scan's beams advance together, one voxel per round. A beam in the same voxel as its neighbour in the same
+    round skips it: the neighbour updates it (in a fan, two thirds of the traversed voxels are shared so, near
+    the sonar). Each beam caches its current block and takes a new one from a neighbour that has just entered it
+    before asking the hash table."""
+    flat = cells.reshape(-1)
     n_scans = scan_starts.shape[0] - 1
+    w = 1
+    for s in range(first_scan, n_scans):
+        w = max(w, scan_starts[s + 1] - scan_starts[s])
+    # per-beam traversal state of one scan, one array per quantity (so the rounds vectorize)
+    voxel, gx, gy, gz = np.empty(w, np.int64), np.empty(w, np.int64), np.empty(w, np.int64), np.empty(w, np.int64)
+    tx, ty, tz, dx, dy, dz = np.empty(w), np.empty(w), np.empty(w), np.empty(w), np.empty(w), np.empty(w)
+    left, block_key, block_base = np.empty(w, np.int64), np.empty(w, np.int64), np.empty(w, np.int64)
+    keep, todo = np.empty(w, np.bool_), np.empty(w, np.uint64)
     for s in range(first_scan, n_scans):
         scan = scan_id0 + s
         r0, r1 = scan_starts[s], scan_starts[s + 1]
@@ -143,72 +214,58 @@ def _integrate(origins, ends, hits, scan_starts, first_scan, scan_id0, inv_res, 
         for r in range(r0, r1):
             if not hits[r]:
                 continue
-            ex = int(np.floor(ends[r, 0] * inv_res))
-            ey = int(np.floor(ends[r, 1] * inv_res))
-            ez = int(np.floor(ends[r, 2] * inv_res))
-            b = _block_of(ex, ey, ez, keys, vals, block_keys, state)
+            key = _voxel_key(int(np.floor(ends[r, 0] * inv_res)), int(np.floor(ends[r, 1] * inv_res)),
+                             int(np.floor(ends[r, 2] * inv_res)))
+            b = _block_of(key, keys, vals, block_keys, state)
             if b < 0:
                 return s
-            _update(b, _local(ex, ey, ez), scan, l_hit, lo, hi, cells)
-        for r in range(r0, r1):
-            ox, oy, oz = origins[r, 0] * inv_res, origins[r, 1] * inv_res, origins[r, 2] * inv_res
-            dx, dy, dz = ends[r, 0] * inv_res - ox, ends[r, 1] * inv_res - oy, ends[r, 2] * inv_res - oz
-            vx, vy, vz = int(np.floor(ox)), int(np.floor(oy)), int(np.floor(oz))
-            ex = int(np.floor(ends[r, 0] * inv_res))
-            ey = int(np.floor(ends[r, 1] * inv_res))
-            ez = int(np.floor(ends[r, 2] * inv_res))
-            sx = 1 if dx > 0 else -1
-            sy = 1 if dy > 0 else -1
-            sz = 1 if dz > 0 else -1
-            inf = 1e30
-            tdx = abs(1.0 / dx) if dx != 0 else inf
-            tdy = abs(1.0 / dy) if dy != 0 else inf
-            tdz = abs(1.0 / dz) if dz != 0 else inf
-            tmx = ((vx + 1 - ox) if dx > 0 else (ox - vx)) * tdx if dx != 0 else inf
-            tmy = ((vy + 1 - oy) if dy > 0 else (oy - vy)) * tdy if dy != 0 else inf
-            tmz = ((vz + 1 - oz) if dz > 0 else (oz - vz)) * tdz if dz != 0 else inf
-            steps = abs(ex - vx) + abs(ey - vy) + abs(ez - vz)
-            if steps > 0:  # the voxels from the origin's up to the one before the end's
-                cb = _block_of(vx, vy, vz, keys, vals, block_keys, state)
-                if cb < 0:
-                    return s
-                m = BLOCK - 1
-                lx, ly, lz = vx & m, vy & m, vz & m
-                li = _linear(lx, ly, lz)
-                _update(cb, li, scan, l_miss, lo, hi, cells)
-                for _ in range(steps - 1):
-                    # one step along one axis: the in-block index follows by a stride, and the block is looked up
-                    # only when the step leaves it
-                    if tmx < tmy and tmx < tmz:
-                        vx += sx
-                        tmx += tdx
-                        lx += sx
-                        li += sx * BLOCK * BLOCK
-                        crossed = (lx & ~m) != 0
-                    elif tmy < tmz:
-                        vy += sy
-                        tmy += tdy
-                        ly += sy
-                        li += sy * BLOCK
-                        crossed = (ly & ~m) != 0
-                    else:
-                        vz += sz
-                        tmz += tdz
-                        lz += sz
-                        li += sz
-                        crossed = (lz & ~m) != 0
-                    if crossed:
-                        cb = _block_of(vx, vy, vz, keys, vals, block_keys, state)
-                        if cb < 0:
-                            return s
-                        lx, ly, lz = vx & m, vy & m, vz & m
-                        li = _linear(lx, ly, lz)
-                    _update(cb, li, scan, l_miss, lo, hi, cells)
-            if not hits[r]:  # a clearing beam with no return also clears its last voxel
-                b = _block_of(ex, ey, ez, keys, vals, block_keys, state)
-                if b < 0:
-                    return s
-                _update(b, _local(ex, ey, ez), scan, l_miss, lo, hi, cells)
+            _update(flat, b * BLOCK_VOXELS + _local(key), scan, l_hit, lo, hi)
+        n = r1 - r0
+        _start_beams(origins, ends, hits, r0, n, inv_res, voxel, gx, gy, gz, tx, ty, tz, dx, dy, dz, left)
+        block_key[:n] = -1
+        # a fan's beams are longest at its edges: each side of the shortest beam is swept on its own, so that the
+        # range of beams still going shrinks from one end
+        mid = np.argmin(left[:n]) + 1 if n > 0 else 0
+        for a, b in ((0, mid), (mid, n)):
+            lo_j, hi_j = a, b
+            k = 0
+            while True:
+                while lo_j < hi_j and left[lo_j] <= k:  # a beam is done for good once k reaches its count
+                    lo_j += 1
+                while hi_j > lo_j and left[hi_j - 1] <= k:
+                    hi_j -= 1
+                if lo_j == hi_j:
+                    break
+                if k > 0:
+                    _advance(lo_j, hi_j, voxel, gx, gy, gz, tx, ty, tz, dx, dy, dz)
+                # the beams that update their voxel this round: going on, and not where their neighbour is
+                keep[lo_j] = True
+                for j in range(np.uint64(lo_j + 1), np.uint64(hi_j)):
+                    keep[j] = (k < left[j]) & ~((k < left[j - 1]) & (voxel[j] == voxel[j - 1]))
+                c = 0
+                for j in range(np.uint64(lo_j), np.uint64(hi_j)):
+                    todo[c] = j
+                    c += keep[j]
+                for i in range(c):
+                    j = todo[i]
+                    key = voxel[j]
+                    block = key & ~_IN_BLOCK
+                    if block != block_key[j]:
+                        if j > 0 and block_key[j - 1] == block:
+                            block_base[j] = block_base[j - 1]
+                        elif j + 1 < n and block_key[j + 1] == block:
+                            block_base[j] = block_base[j + 1]
+                        else:
+                            cb = _block_of(key, keys, vals, block_keys, state)
+                            if cb < 0:
+                                return s
+                            block_base[j] = cb * BLOCK_VOXELS
+                        block_key[j] = block
+                    todo[i] = block_base[j] + _local(key)
+                # the cells apart from the branches that found them: their cache misses then overlap
+                for i in range(c):
+                    _update(flat, todo[i], scan, l_miss, lo, hi)
+                k += 1
     return n_scans
 
 
@@ -217,7 +274,8 @@ def _rehash(block_keys, n, capacity):
     keys = np.full(capacity, -1, np.int64)
     vals = np.empty(capacity, np.int64)
     for i in range(n):
-        _insert(keys, vals, _pack(block_keys[i, 0], block_keys[i, 1], block_keys[i, 2]), i)
+        _insert(keys, vals, _voxel_key(block_keys[i, 0] << BLOCK_BITS, block_keys[i, 1] << BLOCK_BITS,
+                                       block_keys[i, 2] << BLOCK_BITS), i)
     return keys, vals
 
 
@@ -294,6 +352,10 @@ class VoxelMap:
         ends = np.ascontiguousarray(ends, np.float64)
         hits = np.ascontiguousarray(hits, np.bool_)
         scan_starts = np.ascontiguousarray(scan_starts, np.int64)
+        if len(ends) and max(np.abs(origins).max(), np.abs(ends).max()) >= REACH * self.resolution:
+            raise MappingError(f"a beam reaches farther than {REACH * self.resolution:.0f} m from the map frame's "
+                               "origin, beyond what the map can hold at this resolution: map in a local frame "
+                               "(or at a coarser --resolution)")
         m = self.model
         # the miss step is rounded down, so that one miss (P = p_miss exactly) stays strictly below a threshold of
         # p_miss, as in floating point
@@ -387,9 +449,12 @@ def _lookup(ijk, keys, vals, cells):
     out = np.full(ijk.shape[0], np.nan, np.float32)
     for i in range(ijk.shape[0]):
         vx, vy, vz = ijk[i, 0], ijk[i, 1], ijk[i, 2]
-        b = _find(keys, vals, _pack(vx >> BLOCK_BITS, vy >> BLOCK_BITS, vz >> BLOCK_BITS))
+        if max(abs(vx), abs(vy), abs(vz)) >= REACH:
+            continue
+        key = _voxel_key(vx, vy, vz)
+        b = _find(keys, vals, key & ~_IN_BLOCK)
         if b >= 0:
-            w = cells[b, _local(vx, vy, vz)]
+            w = cells[b, _local(key)]
             if (w >> 16) != 0:
                 out[i] = _q(w) / LO_SCALE
     return out

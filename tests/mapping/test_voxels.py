@@ -9,8 +9,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from auvpost.io.exports import write_octomap_bt
+from auvpost.mapping.errors import MappingError
 from auvpost.mapping.store import load_map, save_map
-from auvpost.mapping.voxels import LO_SCALE, SCAN_IDS, SensorModel, VoxelMap, logodds, traverse
+from auvpost.mapping.voxels import LO_SCALE, REACH, SCAN_IDS, SensorModel, VoxelMap, logodds, traverse
 
 STEP = 1.0 / LO_SCALE  # the map keeps log-odds in fixed point: each update is exact to one step
 
@@ -80,6 +81,32 @@ def test_one_update_per_voxel_per_scan_and_hits_win():
     np.testing.assert_allclose(got, [OCTOMAP.miss, OCTOMAP.miss, OCTOMAP.hit, OCTOMAP.hit], atol=STEP)
 
 
+def test_fans_of_beams_update_the_union_of_their_voxels_once_per_scan():
+    """Scans of fanned beams (shared voxels near the origin, returns and clearing beams mixed) against a reference
+    built from the brute-force voxel sets: per scan, +hit on return voxels, +miss on every other crossed voxel."""
+    rng = np.random.default_rng(3)
+    res, model = 0.25, SensorModel(1.0, -0.25, -100.0, 100.0)
+    vm = VoxelMap(res, model, initial_blocks=2)
+    expected: dict[tuple, float] = {}
+    for _ in range(3):
+        origin = rng.uniform(-1, 1, 3) + np.array([np.pi, np.e, np.sqrt(2)]) * 1e-7
+        angles = np.sort(rng.uniform(-1.1, 1.1, 40))
+        ranges = rng.uniform(0.5, 4.0, 40)
+        ends = origin + ranges[:, None] * np.column_stack([np.sin(angles), 0.3 * np.sin(3 * angles), -np.cos(angles)])
+        hits = rng.random(40) < 0.8
+        vm.integrate(np.tile(origin, (40, 1)), ends, hits, np.array([0, 40]))
+        hit_voxels = {tuple(np.floor(e / res).astype(int)) for e, h in zip(ends, hits) if h}
+        crossed = set().union(*(brute_force_voxels(origin, e, res) for e in ends)) - hit_voxels
+        for v in hit_voxels:
+            expected[v] = min(expected.get(v, 0.0) + model.hit, model.hi)
+        for v in crossed:
+            expected[v] = max(expected.get(v, 0.0) + model.miss, model.lo)
+    ijk, lo = vm.known_voxels()
+    got = {tuple(int(c) for c in v): float(x) for v, x in zip(ijk, lo)}
+    assert got.keys() == expected.keys()
+    np.testing.assert_allclose([got[v] for v in expected], list(expected.values()), atol=3 * STEP)
+
+
 def test_scan_ids_wrap_without_losing_updates():
     vm = VoxelMap(1.0, SensorModel(0.1, -0.1, -1e3, 1e3), initial_blocks=8)
     vm._scan_id = SCAN_IDS - 2  # three scans before the ids run out
@@ -123,3 +150,11 @@ def test_map_file_and_octomap_export_round_trip(tmp_path):
     states = [tree.isNodeOccupied(tree.search(tuple(c))) for c in centers[::7]]
     assert states == occupied[::7].tolist()
     assert tree.search((50.0, 50.0, 50.0)) is None  # never observed: unknown in OctoMap too
+
+
+def test_beams_beyond_the_reach_of_the_packed_coordinates_are_refused():
+    vm = VoxelMap(0.1, OCTOMAP, initial_blocks=8)
+    far = REACH * 0.1 + 1.0
+    with pytest.raises(MappingError, match="farther than"):
+        vm.integrate(np.array([[0.0, 0.0, 0.0]]), np.array([[far, 0.0, 0.0]]), np.array([True]), np.array([0, 1]))
+    assert np.isnan(vm.lookup(np.array([[REACH + 5, 0, 0], [-REACH - 5, 0, 0]]))).all()
