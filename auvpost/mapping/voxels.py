@@ -17,6 +17,9 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+from llvmlite import ir
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from auvpost.mapping.errors import MappingError
 
@@ -50,6 +53,7 @@ class SensorModel:
 # of each field cleared: the key of the block's first voxel, which is what the hash table holds.
 _FIELD = (1 << 21) - 1
 _IN_BLOCK = (BLOCK - 1) * ((1 << 42) | (1 << 21) | 1)  # the in-block bits of each field
+RECENT = 1024  # blocks the kernel remembers, direct-mapped by the low bits of their coordinates (8 × 8 × 16)
 REACH = _OFF - BLOCK  # voxels from the origin the map can hold, either way along each axis
 
 
@@ -135,6 +139,21 @@ def _q(word) -> int:
     return q - 65536 if q >= 32768 else q
 
 
+@intrinsic
+def _prefetch(typingctx, array, index):
+    """Ask the CPU to bring array[index] into its caches for writing (LLVM's prefetch); no effect on results."""
+    def codegen(context, builder, signature, args):
+        arraytype = signature.args[0]
+        ary = context.make_array(arraytype)(context, builder, args[0])
+        ptr = cgutils.get_item_pointer(context, builder, arraytype, ary, [args[1]], wraparound=False)
+        i8p, i32 = ir.IntType(8).as_pointer(), ir.IntType(32)
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32]),
+                                            "llvm.prefetch.p0i8")
+        builder.call(fn, [builder.bitcast(ptr, i8p), i32(1), i32(3), i32(1)])  # write, keep in all levels, data
+        return context.get_dummy_value()
+    return numba.types.void(array, index), codegen
+
+
 @numba.njit(cache=True, inline="always")
 def _update(flat, i: int, scan: int, dq: int, qlo: int, qhi: int) -> None:
     """Add dq to cell i (of the flattened pool) unless this scan already updated it; clamp to [qlo, qhi]."""
@@ -206,7 +225,8 @@ def _integrate(origins, ends, hits, scan_starts, first_scan, scan_id0, inv_res, 
     voxel, gx, gy, gz = np.empty(w, np.int64), np.empty(w, np.int64), np.empty(w, np.int64), np.empty(w, np.int64)
     tx, ty, tz, dx, dy, dz = np.empty(w), np.empty(w), np.empty(w), np.empty(w), np.empty(w), np.empty(w)
     left, block_key, block_base = np.empty(w, np.int64), np.empty(w, np.int64), np.empty(w, np.int64)
-    keep, todo = np.empty(w, np.bool_), np.empty(w, np.uint64)
+    todo, found, entering = np.empty(w, np.uint64), np.empty(w, np.uint64), np.empty(w, np.uint64)
+    recent_key, recent_base = np.full(RECENT, -1, np.int64), np.empty(RECENT, np.int64)
     for s in range(first_scan, n_scans):
         scan = scan_id0 + s
         r0, r1 = scan_starts[s], scan_starts[s + 1]
@@ -226,6 +246,7 @@ def _integrate(origins, ends, hits, scan_starts, first_scan, scan_id0, inv_res, 
         # a fan's beams are longest at its edges: each side of the shortest beam is swept on its own, so that the
         # range of beams still going shrinks from one end
         mid = np.argmin(left[:n]) + 1 if n > 0 else 0
+        pending = 0
         for a, b in ((0, mid), (mid, n)):
             lo_j, hi_j = a, b
             k = 0
@@ -238,34 +259,40 @@ def _integrate(origins, ends, hits, scan_starts, first_scan, scan_id0, inv_res, 
                     break
                 if k > 0:
                     _advance(lo_j, hi_j, voxel, gx, gy, gz, tx, ty, tz, dx, dy, dz)
-                # the beams that update their voxel this round: going on, and not where their neighbour is
-                keep[lo_j] = True
+                # the beams that update their voxel this round: going on, and not where their neighbour is; and those
+                # of them that have entered a block they have not looked up yet
+                todo[0] = entering[0] = lo_j  # the first beam of the range has no neighbour in it
+                c = 1
+                f = (voxel[lo_j] & ~_IN_BLOCK) != block_key[lo_j]
                 for j in range(np.uint64(lo_j + 1), np.uint64(hi_j)):
-                    keep[j] = (k < left[j]) & ~((k < left[j - 1]) & (voxel[j] == voxel[j - 1]))
-                c = 0
-                for j in range(np.uint64(lo_j), np.uint64(hi_j)):
+                    keep = (k < left[j]) & ~((k < left[j - 1]) & (voxel[j] == voxel[j - 1]))
                     todo[c] = j
-                    c += keep[j]
+                    c += keep
+                    entering[f] = j
+                    f += keep & ((voxel[j] & ~_IN_BLOCK) != block_key[j])
+                for i in range(f):  # the beams of a fan enter the same few blocks: remembered ones skip the table
+                    j = entering[i]
+                    block = voxel[j] & ~_IN_BLOCK
+                    slot = ((block >> 4) & 7) | (((block >> 25) & 7) << 3) | (((block >> 46) & 15) << 6)
+                    if recent_key[slot] != block:
+                        cb = _block_of(block, keys, vals, block_keys, state)
+                        if cb < 0:
+                            return s
+                        recent_key[slot], recent_base[slot] = block, cb * BLOCK_VOXELS
+                    block_key[j], block_base[j] = block, recent_base[slot]
                 for i in range(c):
                     j = todo[i]
-                    key = voxel[j]
-                    block = key & ~_IN_BLOCK
-                    if block != block_key[j]:
-                        if j > 0 and block_key[j - 1] == block:
-                            block_base[j] = block_base[j - 1]
-                        elif j + 1 < n and block_key[j + 1] == block:
-                            block_base[j] = block_base[j + 1]
-                        else:
-                            cb = _block_of(key, keys, vals, block_keys, state)
-                            if cb < 0:
-                                return s
-                            block_base[j] = cb * BLOCK_VOXELS
-                        block_key[j] = block
-                    todo[i] = block_base[j] + _local(key)
-                # the cells apart from the branches that found them: their cache misses then overlap
-                for i in range(c):
-                    _update(flat, todo[i], scan, l_miss, lo, hi)
+                    cell = block_base[j] + _local(voxel[j])
+                    _prefetch(flat, cell)
+                    todo[i] = cell
+                # the cells are written one round after they were found and prefetched, so that their cache misses
+                # overlap with a round of work instead of stalling it
+                for i in range(pending):
+                    _update(flat, found[i], scan, l_miss, lo, hi)
+                todo, found, pending = found, todo, c
                 k += 1
+        for i in range(pending):
+            _update(flat, found[i], scan, l_miss, lo, hi)
     return n_scans
 
 
