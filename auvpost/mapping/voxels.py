@@ -214,8 +214,8 @@ def _integrate(origins, ends, hits, scan_starts, first_scan, scan_id0, inv_res, 
 
     A scan's beams advance together, one voxel per round. A beam in the same voxel as its neighbour in the same
     round skips it: the neighbour updates it (in a fan, two thirds of the traversed voxels are shared so, near
-    the sonar). Each beam caches its current block and takes a new one from a neighbour that has just entered it
-    before asking the hash table."""
+    the sonar). Blocks are found through a small direct-mapped table of recent ones (the fan is in a few blocks at
+    a time) before the hash table."""
     flat = cells.reshape(-1)
     n_scans = scan_starts.shape[0] - 1
     w = 1
@@ -224,8 +224,7 @@ def _integrate(origins, ends, hits, scan_starts, first_scan, scan_id0, inv_res, 
     # per-beam traversal state of one scan, one array per quantity (so the rounds vectorize)
     voxel, gx, gy, gz = np.empty(w, np.int64), np.empty(w, np.int64), np.empty(w, np.int64), np.empty(w, np.int64)
     tx, ty, tz, dx, dy, dz = np.empty(w), np.empty(w), np.empty(w), np.empty(w), np.empty(w), np.empty(w)
-    left, block_key, block_base = np.empty(w, np.int64), np.empty(w, np.int64), np.empty(w, np.int64)
-    todo, found, entering = np.empty(w, np.uint64), np.empty(w, np.uint64), np.empty(w, np.uint64)
+    left, todo, found = np.empty(w, np.int64), np.empty(w, np.uint64), np.empty(w, np.uint64)
     recent_key, recent_base = np.full(RECENT, -1, np.int64), np.empty(RECENT, np.int64)
     for s in range(first_scan, n_scans):
         scan = scan_id0 + s
@@ -242,7 +241,6 @@ def _integrate(origins, ends, hits, scan_starts, first_scan, scan_id0, inv_res, 
             _update(flat, b * BLOCK_VOXELS + _local(key), scan, l_hit, lo, hi)
         n = r1 - r0
         _start_beams(origins, ends, hits, r0, n, inv_res, voxel, gx, gy, gz, tx, ty, tz, dx, dy, dz, left)
-        block_key[:n] = -1
         # a fan's beams are longest at its edges: each side of the shortest beam is swept on its own, so that the
         # range of beams still going shrinks from one end
         mid = np.argmin(left[:n]) + 1 if n > 0 else 0
@@ -261,28 +259,22 @@ def _integrate(origins, ends, hits, scan_starts, first_scan, scan_id0, inv_res, 
                     _advance(lo_j, hi_j, voxel, gx, gy, gz, tx, ty, tz, dx, dy, dz)
                 # the beams that update their voxel this round: going on, and not where their neighbour is; and those
                 # of them that have entered a block they have not looked up yet
-                todo[0] = entering[0] = lo_j  # the first beam of the range has no neighbour in it
+                todo[0] = lo_j  # the first beam of the range has no neighbour in it
                 c = 1
-                f = (voxel[lo_j] & ~_IN_BLOCK) != block_key[lo_j]
                 for j in range(np.uint64(lo_j + 1), np.uint64(hi_j)):
-                    keep = (k < left[j]) & ~((k < left[j - 1]) & (voxel[j] == voxel[j - 1]))
                     todo[c] = j
-                    c += keep
-                    entering[f] = j
-                    f += keep & ((voxel[j] & ~_IN_BLOCK) != block_key[j])
-                for i in range(f):  # the beams of a fan enter the same few blocks: remembered ones skip the table
-                    j = entering[i]
-                    block = voxel[j] & ~_IN_BLOCK
+                    c += (k < left[j]) & ~((k < left[j - 1]) & (voxel[j] == voxel[j - 1]))
+                for i in range(c):
+                    # the block from the small table of blocks the fan is in; the hash table only when it is new there
+                    key = voxel[todo[i]]
+                    block = key & ~_IN_BLOCK
                     slot = ((block >> 4) & 7) | (((block >> 25) & 7) << 3) | (((block >> 46) & 15) << 6)
                     if recent_key[slot] != block:
                         cb = _block_of(block, keys, vals, block_keys, state)
                         if cb < 0:
                             return s
                         recent_key[slot], recent_base[slot] = block, cb * BLOCK_VOXELS
-                    block_key[j], block_base[j] = block, recent_base[slot]
-                for i in range(c):
-                    j = todo[i]
-                    cell = block_base[j] + _local(voxel[j])
+                    cell = recent_base[slot] + _local(key)
                     _prefetch(flat, cell)
                     todo[i] = cell
                 # the cells are written one round after they were found and prefetched, so that their cache misses
