@@ -195,12 +195,14 @@ def _start_beams(origins, ends, hits, r0: int, n: int, inv_res: float, voxel, gx
 
 
 @numba.njit(cache=True, inline="always")
-def _advance(a: int, b: int, voxel, gx, gy, gz, tx, ty, tz, dx, dy, dz) -> None:
-    """Move beams a … b − 1 one voxel along the axis whose boundary comes first (branch-free, so it vectorizes)."""
+def _advance(a: int, b: int, k: int, left, voxel, gx, gy, gz, tx, ty, tz, dx, dy, dz) -> None:
+    """Round k: move beams a … b − 1 that have voxels left to clear one voxel along the axis whose boundary comes
+    first; the others stay on their last cleared voxel. Branch-free, so it vectorizes."""
     for j in range(np.uint64(a), np.uint64(b)):  # unsigned: no negative-index wraparound to keep LLVM from vectorizing
-        on_x = (tx[j] < ty[j]) & (tx[j] < tz[j])
-        on_y = ~on_x & (ty[j] < tz[j])
-        on_z = ~(on_x | on_y)
+        go = k < left[j]
+        x_first = (tx[j] < ty[j]) & (tx[j] < tz[j])
+        y_first = ~x_first & (ty[j] < tz[j])
+        on_x, on_y, on_z = go & x_first, go & y_first, go & ~(x_first | y_first)
         tx[j] = tx[j] + dx[j] if on_x else tx[j]
         ty[j] = ty[j] + dy[j] if on_y else ty[j]
         tz[j] = tz[j] + dz[j] if on_z else tz[j]
@@ -256,14 +258,16 @@ def _integrate(origins, ends, hits, scan_starts, first_scan, scan_id0, inv_res, 
                 if lo_j == hi_j:
                     break
                 if k > 0:
-                    _advance(lo_j, hi_j, voxel, gx, gy, gz, tx, ty, tz, dx, dy, dz)
+                    _advance(lo_j, hi_j, k, left, voxel, gx, gy, gz, tx, ty, tz, dx, dy, dz)
                 # the beams that update their voxel this round: going on, and not where their neighbour is; and those
                 # of them that have entered a block they have not looked up yet
                 todo[0] = lo_j  # the first beam of the range has no neighbour in it
                 c = 1
                 for j in range(np.uint64(lo_j + 1), np.uint64(hi_j)):
+                    # A beam that is done stays on its last cleared voxel (or, with none, on its return's): one this
+                    # scan has updated, so a beam there skips it rightly, and the done beam's own write adds 0.
                     todo[c] = j
-                    c += (k < left[j]) & ~((k < left[j - 1]) & (voxel[j] == voxel[j - 1]))
+                    c += voxel[j] != voxel[j - 1]
                 for i in range(c):
                     # the block from the small table of blocks the fan is in; the hash table only when it is new there
                     key = voxel[todo[i]]

@@ -91,7 +91,7 @@ def test_fans_of_beams_update_the_union_of_their_voxels_once_per_scan():
     for _ in range(3):
         origin = rng.uniform(-1, 1, 3) + np.array([np.pi, np.e, np.sqrt(2)]) * 1e-7
         angles = np.sort(rng.uniform(-1.1, 1.1, 40))
-        ranges = rng.uniform(0.5, 4.0, 40)
+        ranges = rng.uniform(0.05, 4.0, 40)  # some beams end in the voxel they start in
         ends = origin + ranges[:, None] * np.column_stack([np.sin(angles), 0.3 * np.sin(3 * angles), -np.cos(angles)])
         hits = rng.random(40) < 0.8
         vm.integrate(np.tile(origin, (40, 1)), ends, hits, np.array([0, 40]))
