@@ -53,7 +53,7 @@ class SensorModel:
 # of each field cleared: the key of the block's first voxel, which is what the hash table holds.
 _FIELD = (1 << 21) - 1
 _IN_BLOCK = (BLOCK - 1) * ((1 << 42) | (1 << 21) | 1)  # the in-block bits of each field
-RECENT = 1024  # blocks the kernel remembers, direct-mapped by the low bits of their coordinates (8 × 8 × 16)
+RECENT = 1024  # blocks the kernel remembers, direct-mapped by the low bits of their coordinates (z, y·8, x·64, xor'ed)
 REACH = _OFF - BLOCK  # voxels from the origin the map can hold, either way along each axis
 
 
@@ -272,7 +272,7 @@ def _integrate(origins, ends, hits, scan_starts, first_scan, scan_id0, inv_res, 
                     # the block from the small table of blocks the fan is in; the hash table only when it is new there
                     key = voxel[todo[i]]
                     block = key & ~_IN_BLOCK
-                    slot = ((block >> 4) & 7) | (((block >> 25) & 7) << 3) | (((block >> 46) & 15) << 6)
+                    slot = ((block >> 4) ^ (block >> 22) ^ (block >> 40)) & (RECENT - 1)
                     if recent_key[slot] != block:
                         cb = _block_of(block, keys, vals, block_keys, state)
                         if cb < 0:
