@@ -53,7 +53,7 @@ class SensorModel:
 # of each field cleared: the key of the block's first voxel, which is what the hash table holds.
 _FIELD = (1 << 21) - 1
 _IN_BLOCK = (BLOCK - 1) * ((1 << 42) | (1 << 21) | 1)  # the in-block bits of each field
-RECENT = 1024  # blocks the kernel remembers, direct-mapped by the low bits of their coordinates (z, y·8, x·64, xor'ed)
+RECENT = 1024  # blocks the kernel remembers (see _recent_slot)
 REACH = _OFF - BLOCK  # voxels from the origin the map can hold, either way along each axis
 
 
@@ -98,20 +98,28 @@ def _insert(keys: np.ndarray, vals: np.ndarray, key: int, val: int) -> None:
     vals[s] = val
 
 
-# The lookups are inlined into the kernels: a call between compiled functions costs more than the lookup itself
-# (the arrays passed are reference-counted on every call). Only the rare allocation of a new block is a call.
 @numba.njit(cache=True, inline="always")
-def _block_of(key: int, keys, vals, block_keys, state) -> int:
-    """Pool index of the block holding the voxel `key`, allocating it; −1 when the pool or table is full."""
-    block = key & ~_IN_BLOCK
+def _recent_slot(block: int) -> int:
+    """Slot of a block in the kernel's direct-mapped table of recent blocks: low bits of its coordinates, xor'ed."""
+    return ((block >> 4) ^ (block >> 22) ^ (block >> 40)) & (RECENT - 1)
+
+
+@numba.njit(cache=True)
+def _remember(block: int, slot: int, recent_key, recent_base, keys, vals, block_keys, state) -> bool:
+    """Put a block (from the hash table, allocated if new) into the recent table; False when the pool is full.
+    (A call: it is the rare path, and inlined into the kernel's loops it costs more than the call.)"""
     b = _find(keys, vals, block)
-    if b >= 0:
-        return b
-    return _allocate(block, keys, vals, block_keys, state)
+    if b < 0:
+        b = _allocate(block, keys, vals, block_keys, state)
+        if b < 0:
+            return False
+    recent_key[slot], recent_base[slot] = block, b * BLOCK_VOXELS
+    return True
 
 
 @numba.njit(cache=True)
 def _allocate(block: int, keys, vals, block_keys, state) -> int:
+    """Pool index of a new block; −1 when the pool or table is full."""
     n = state[0]
     if n >= block_keys.shape[0] or 2 * (n + 1) > keys.shape[0]:
         return -1
@@ -237,10 +245,12 @@ def _integrate(origins, ends, hits, scan_starts, first_scan, scan_id0, inv_res, 
                 continue
             key = _voxel_key(int(np.floor(ends[r, 0] * inv_res)), int(np.floor(ends[r, 1] * inv_res)),
                              int(np.floor(ends[r, 2] * inv_res)))
-            b = _block_of(key, keys, vals, block_keys, state)
-            if b < 0:
+            block = key & ~_IN_BLOCK
+            slot = _recent_slot(block)
+            if recent_key[slot] != block and not _remember(block, slot, recent_key, recent_base, keys, vals, block_keys,
+                                                           state):
                 return s
-            _update(flat, b * BLOCK_VOXELS + _local(key), scan, l_hit, lo, hi)
+            _update(flat, recent_base[slot] + _local(key), scan, l_hit, lo, hi)
         n = r1 - r0
         _start_beams(origins, ends, hits, r0, n, inv_res, voxel, gx, gy, gz, tx, ty, tz, dx, dy, dz, left)
         # a fan's beams are longest at its edges: each side of the shortest beam is swept on its own, so that the
@@ -272,12 +282,10 @@ def _integrate(origins, ends, hits, scan_starts, first_scan, scan_id0, inv_res, 
                     # the block from the small table of blocks the fan is in; the hash table only when it is new there
                     key = voxel[todo[i]]
                     block = key & ~_IN_BLOCK
-                    slot = ((block >> 4) ^ (block >> 22) ^ (block >> 40)) & (RECENT - 1)
-                    if recent_key[slot] != block:
-                        cb = _block_of(block, keys, vals, block_keys, state)
-                        if cb < 0:
-                            return s
-                        recent_key[slot], recent_base[slot] = block, cb * BLOCK_VOXELS
+                    slot = _recent_slot(block)
+                    if recent_key[slot] != block and not _remember(block, slot, recent_key, recent_base, keys, vals,
+                                                                   block_keys, state):
+                        return s
                     cell = recent_base[slot] + _local(key)
                     _prefetch(flat, cell)
                     todo[i] = cell
