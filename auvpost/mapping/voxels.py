@@ -256,7 +256,7 @@ def _integrate(origins, ends, hits, scan_starts, first_scan, scan_id0, inv_res, 
         # a fan's beams are longest at its edges: each side of the shortest beam is swept on its own, so that the
         # range of beams still going shrinks from one end
         mid = np.argmin(left[:n]) + 1 if n > 0 else 0
-        pending = 0
+        pending = np.uint64(0)
         for a, b in ((0, mid), (mid, n)):
             lo_j, hi_j = a, b
             k = 0
@@ -272,12 +272,15 @@ def _integrate(origins, ends, hits, scan_starts, first_scan, scan_id0, inv_res, 
                 # the beams that update their voxel this round: going on, and not where their neighbour is; and those
                 # of them that have entered a block they have not looked up yet
                 todo[0] = lo_j  # the first beam of the range has no neighbour in it
-                c = 1
+                c = np.uint64(1)
+                before = voxel[lo_j]
                 for j in range(np.uint64(lo_j + 1), np.uint64(hi_j)):
                     # A beam that is done stays on its last cleared voxel (or, with none, on its return's): one this
                     # scan has updated, so a beam there skips it rightly, and the done beam's own write adds 0.
+                    here = voxel[j]
                     todo[c] = j
-                    c += voxel[j] != voxel[j - 1]
+                    c += np.uint64(here != before)
+                    before = here
                 for i in range(c):
                     # the block from the small table of blocks the fan is in; the hash table only when it is new there
                     key = voxel[todo[i]]
