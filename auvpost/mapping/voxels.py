@@ -269,8 +269,7 @@ def _integrate(origins, ends, hits, scan_starts, first_scan, scan_id0, inv_res, 
                     break
                 if k > 0:
                     _advance(lo_j, hi_j, k, left, voxel, gx, gy, gz, tx, ty, tz, dx, dy, dz)
-                # the beams that update their voxel this round: going on, and not where their neighbour is; and those
-                # of them that have entered a block they have not looked up yet
+                # the beams that update their voxel this round: those not where their neighbour is
                 todo[0] = lo_j  # the first beam of the range has no neighbour in it
                 c = np.uint64(1)
                 before = voxel[lo_j]
