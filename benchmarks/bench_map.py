@@ -5,9 +5,9 @@
 The rays are those of a simulated survey (default: the sample dive, ≥ 100,000 beams), built once through
 auvpost's ray builder (eq. 1, per-beam poses) and given to both mappers per ping, from the ping's sensor origin.
 OctoMap inserts each ping with insertPointCloud(lazy_eval=True) and one updateInnerOccupancy() at the end, its
-fastest use. Each mapper runs three times, each in a fresh process on one core (so peak memory is its own), and
-its fastest run counts. Prints rays/s, peak memory and the agreement (share of voxels known to both with the same
-occupied/free state) at 0.1 m and 0.25 m; last line ratio_vs_octomap_0.1m=X (goal ≥ 30).
+fastest use. Each mapper runs five times, each in a fresh process on one core (so peak memory is its own), the
+two taking turns, and its fastest run counts. Prints rays/s, peak memory and the agreement (share of voxels known
+to both with the same occupied/free state) at 0.1 m and 0.25 m; last line ratio_vs_octomap_0.1m=X (goal ≥ 30).
 """
 
 from __future__ import annotations
@@ -89,24 +89,26 @@ def _run(engine: str, res: float, origins, ends, starts, queue) -> None:
     queue.put({"seconds": seconds, "rays_per_s": n_rays / seconds, "peak_mb": peak, **result})
 
 
-REPEATS = 3  # each mapper runs this many times, each in a fresh process; the fastest run counts (timeit's rule)
+REPEATS = 5  # each mapper runs this many times, each in a fresh process; the fastest run counts (timeit's rule)
 
 
-def run_isolated(engine: str, res: float, origins, ends, starts) -> dict:
-    """The fastest of REPEATS runs of one mapper, each in a fresh process (so peak memory is that run's own)."""
+def run_both(res: float, origins, ends, starts) -> tuple[dict, dict]:
+    """The fastest of REPEATS runs of each mapper, each run in a fresh process (so peak memory is that run's own),
+    the two mappers taking turns, so that a slow spell of the machine falls on both."""
     ctx = mp.get_context("spawn")  # a fresh interpreter: no heap inherited from this one to allocate from
-    runs = []
+    runs: dict[str, list[dict]] = {"auvpost": [], "octomap": []}
     for _ in range(REPEATS):
-        queue = ctx.Queue()
-        proc = ctx.Process(target=_run, args=(engine, res, origins, ends, starts, queue))
-        proc.start()
-        runs.append(queue.get())
-        proc.join()
-    best = min(runs, key=lambda r: r["seconds"])
-    for r in runs:
-        if r is not best and "bt" in r:
+        for engine, done in runs.items():
+            queue = ctx.Queue()
+            proc = ctx.Process(target=_run, args=(engine, res, origins, ends, starts, queue))
+            proc.start()
+            done.append(queue.get())
+            proc.join()
+    best = {engine: min(done, key=lambda r: r["seconds"]) for engine, done in runs.items()}
+    for r in runs["octomap"]:
+        if r is not best["octomap"]:
             os.unlink(r["bt"])
-    return best
+    return best["auvpost"], best["octomap"]
 
 
 def agreement(ours: dict, octomap_bt: str, res: float, sample: int = 200_000) -> float:
@@ -133,8 +135,7 @@ def main() -> None:
     print(f"dive: {dive}  pings: {len(origins)}  rays: {len(ends)}  mean range: {mean_range:.1f} m")
     ratio = None
     for res in (0.1, 0.25):
-        a = run_isolated("auvpost", res, origins, ends, starts)
-        o = run_isolated("octomap", res, origins, ends, starts)
+        a, o = run_both(res, origins, ends, starts)
         agree = agreement(a, o["bt"], res)
         os.unlink(o["bt"])
         print(f"{res:.2f} m  auvpost {a['rays_per_s']:>11,.0f} rays/s  peak {a['peak_mb']:7.1f} MB | "
