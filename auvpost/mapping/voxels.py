@@ -27,7 +27,6 @@ BLOCK_BITS = 4
 BLOCK = 1 << BLOCK_BITS  # voxels per block edge
 BLOCK_VOXELS = BLOCK ** 3
 _OFF = 1 << 20  # voxel coordinates are packed as 21-bit unsigned fields
-_EMPTY = np.int64(-1)
 
 
 def logodds(p: float) -> float:
@@ -64,8 +63,9 @@ def _voxel_key(vx: int, vy: int, vz: int) -> int:
 
 @numba.njit(cache=True, inline="always")
 def _local(key: int) -> int:
-    """Index of the voxel inside its block: [x, y, z] order, x·256 + y·16 + z."""
-    return ((key >> 34) & 0xF00) | ((key >> 17) & 0xF0) | (key & 0xF)
+    """Index of the voxel inside its block: [x, y, z] order, (x·BLOCK + y)·BLOCK + z."""
+    m, b = BLOCK - 1, BLOCK_BITS
+    return ((key >> (42 - 2 * b)) & (m << (2 * b))) | ((key >> (21 - b)) & (m << b)) | (key & m)
 
 
 @numba.njit(cache=True, inline="always")
@@ -101,7 +101,8 @@ def _insert(keys: np.ndarray, vals: np.ndarray, key: int, val: int) -> None:
 @numba.njit(cache=True, inline="always")
 def _recent_slot(block: int) -> int:
     """Slot of a block in the kernel's direct-mapped table of recent blocks: low bits of its coordinates, xor'ed."""
-    return ((block >> 4) ^ (block >> 22) ^ (block >> 40)) & (RECENT - 1)
+    b = BLOCK_BITS  # z block coordinate in bits 0…, y's from bit 3, x's from bit 6
+    return ((block >> b) ^ (block >> (21 + b - 3)) ^ (block >> (42 + b - 6))) & (RECENT - 1)
 
 
 @numba.njit(cache=True)
@@ -131,8 +132,8 @@ def _allocate(block: int, keys, vals, block_keys, state) -> int:
     return n
 
 
-# Voxels are stored in [x, y, z] order inside a block (index x·256 + y·16 + z), so a block's words reshape straight
-# to (16, 16, 16).
+# Voxels are stored in [x, y, z] order inside a block (see _local), so a block's words reshape straight to
+# (BLOCK, BLOCK, BLOCK).
 _LOCAL_XYZ = np.stack(np.unravel_index(np.arange(BLOCK_VOXELS), (BLOCK,) * 3), axis=1).astype(np.int64)  # index → x, y, z
 
 
