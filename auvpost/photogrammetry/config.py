@@ -33,11 +33,14 @@ class ReconstructConfig:
     sgbm_p2: float = 16.0  # neighbours, and any larger one (OpenCV's usual 8 and 32 flatten the textured surfaces)
     sgbm_all_paths: bool = True  # aggregate along all 8 paths (MODE_HH) instead of the 3-way approximation
     motion_stereo: bool = True  # refine each left depth map by SGBM with the frames before and after it along the
-    # track (a longer baseline than the rig's: finer depth on the far surfaces)
+    # track (longer baselines than the rig's: finer depth on the far surfaces)
+    motion_neighbors: int = 2  # registered frames each side matched with a left image (the sample's: 0.6, 1.2 m)
     motion_min_baseline: float = 0.3  # m between the two stations: shorter adds little to the rig's baseline
-    motion_max_baseline: float = 1.2  # m: longer and the views differ too much for block matching
+    motion_max_baseline: float = 1.5  # m: longer and the views differ too much for block matching
     motion_max_angle: float = 15.0  # deg between the two optical axes
     motion_max_extent: float = 1.5  # × the image size: a pair whose re-rectified images grow larger is skipped
+    motion_gate: float = 3.0  # two depth estimates of a pixel agree within this × the σ of their difference
+    sgbm_sigma_disparity: float = 0.3  # px, σ of SGBM's disparity on the sample's images (sets the gate's σ)
     target_triangles: int = 150000  # decimation
     texture_size: int = 2048  # px, square texture atlas
     crop_to_object: bool = True  # with `object`, keep the mesh within the object's box (+ region_margin)

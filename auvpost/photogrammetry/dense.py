@@ -3,9 +3,6 @@ marching cubes; or, for mono images, Poisson over the SfM points. Memory follows
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from functools import cached_property
-
 import cv2
 import numpy as np
 import open3d as o3d
@@ -18,7 +15,7 @@ from auvpost.progress import progress
 from auvpost.vision.stereo import Rectifier
 
 MIN_DEPTH_PIXELS = 2000  # fewer valid depths: the pair adds nothing
-NEAR_MARGIN = 0.8  # motion stereo searches down to this × the rig's nearest depth of the two stations
+NEAR_MARGIN = 0.8  # motion stereo searches down to this × the rig's nearest depth of the reference station
 
 
 def _disparity(sgbm, left: np.ndarray, right: np.ndarray, pad: int) -> np.ndarray:
@@ -78,10 +75,10 @@ class PairDepth:
 
 
 class MotionDepth:
-    """Depth maps from one camera at two stations along the track (motion stereo): the rectified left images of
-    consecutive frames, re-rectified about the baseline between their centres, matched by SGBM. The vehicle moves
-    a few times the rig's baseline between frames, so a surface 3–5 m away gets a few times finer depth (depth σ
-    ∝ z² / baseline) than from the rig alone."""
+    """Depth maps from one camera at two stations (motion stereo): the rectified left images of two registered
+    frames, re-rectified about the baseline between their centres, matched by SGBM. The stations are a few times the
+    rig's baseline apart (frames before and after along the pass), so a surface 3–5 m away gets a few times finer
+    depth (depth σ ∝ z² / baseline) than from the rig alone."""
 
     def __init__(self, K: np.ndarray, width: int, height: int, config: ReconstructConfig) -> None:
         self.K, self.kinv, self.size, self.config = K, np.linalg.inv(K), (width, height), config
@@ -97,17 +94,23 @@ class MotionDepth:
         z /= np.linalg.norm(z)
         return np.stack([x, np.cross(z, x), z], axis=1)
 
-    def depths(self, first: tuple[np.ndarray, np.ndarray], second: tuple[np.ndarray, np.ndarray], nearest: float):
-        """(depth of the first station, depth of the second), each in its own camera (K, the station's pose), from a
-        pair of (rectified left image, world ← camera) stations and the nearest depth to search (m); None when they
-        are too close, too far apart or look too differently for motion stereo."""
-        (img_a, pose_a), (img_b, pose_b) = first, second
+    def pairs_with(self, pose_a: np.ndarray, pose_b: np.ndarray) -> bool:
+        """Whether two stations (world ← camera) are far enough apart, close enough and look alike enough."""
+        cfg = self.config
+        b = float(np.linalg.norm(pose_b[:3, 3] - pose_a[:3, 3]))
+        cos = float(pose_a[:3, 2] @ pose_b[:3, 2])
+        return cfg.motion_min_baseline <= b <= cfg.motion_max_baseline and cos >= np.cos(np.deg2rad(cfg.motion_max_angle))
+
+    def depth(self, reference: tuple[np.ndarray, np.ndarray], source: tuple[np.ndarray, np.ndarray], nearest: float):
+        """The reference station's depth in its own camera (K, its pose), from (rectified left image, world ← camera)
+        of the reference and of the source station and the nearest depth to search (m); None when the two do not
+        pair (`pairs_with`) or their re-rectified images would grow too large."""
+        (img_a, pose_a), (img_b, pose_b) = reference, source
+        if not self.pairs_with(pose_a, pose_b):
+            return None
         cfg = self.config
         base = pose_b[:3, 3] - pose_a[:3, 3]
         b = float(np.linalg.norm(base))
-        cos = float(pose_a[:3, 2] @ pose_b[:3, 2])
-        if not (cfg.motion_min_baseline <= b <= cfg.motion_max_baseline) or cos < np.cos(np.deg2rad(cfg.motion_max_angle)):
-            return None
         r_wn = self._rectify_about(base, pose_a[:3, 2] + pose_b[:3, 2])
         f = self.K[0, 0]
         rots = [r_wn.T @ pose[:3, :3] @ self.kinv for pose in (pose_a, pose_b)]
@@ -127,63 +130,85 @@ class MotionDepth:
         masks = [cv2.erode(cv2.warpPerspective(inside, h, size, flags=cv2.INTER_NEAREST), shrink) > 0 for h in homographies]
         lo_d = int(np.floor(f * b / cfg.fusion_range))
         num = int(np.ceil((f * b / nearest - lo_d) / 16.0)) * 16
-        sgbm, pad = _sgbm(cfg, lo_d, num), lo_d + num
+        disp = _disparity(_sgbm(cfg, lo_d, num), rect[0], rect[1], lo_d + num)
+        # where both the pixel and its match lie inside the warped images
         rows, cols = np.indices(masks[0].shape)
-        range_per_depth = _range_per_depth(K, masks[0].shape)
-
-        def station_depth(disp: np.ndarray, k: int, sign: int) -> np.ndarray:
-            """Station k's depth, where both the pixel and its match lie inside the warped images, resampled from the
-            re-rectified camera into the station's own (same centre, so depth scales by the rays' z ratio)."""
-            match = np.clip(np.rint(cols - sign * disp).astype(int), 0, size[0] - 1)
-            depth = _depth_from_disparity(disp, f * b, lo_d, range_per_depth, cfg.fusion_range)
-            depth[~(masks[k] & masks[1 - k][rows, match])] = 0.0
-            ray = homographies[k] @ self.pixels
-            shape = self.size[::-1]
-            back = cv2.remap(depth, (ray[0] / ray[2]).reshape(shape).astype(np.float32),
-                             (ray[1] / ray[2]).reshape(shape).astype(np.float32), cv2.INTER_NEAREST, borderValue=0)
-            return (back / ray[2].reshape(shape)).astype(np.float32)
-
-        mirrored = cv2.flip(_disparity(sgbm, cv2.flip(rect[1], 1), cv2.flip(rect[0], 1), pad), 1)
-        return station_depth(_disparity(sgbm, rect[0], rect[1], pad), 0, 1), station_depth(mirrored, 1, -1)
+        match = np.clip(np.rint(cols - disp).astype(int), 0, size[0] - 1)
+        depth = _depth_from_disparity(disp, f * b, lo_d, _range_per_depth(K, masks[0].shape), cfg.fusion_range)
+        depth[~(masks[0] & masks[1][rows, match])] = 0.0
+        # resampled from the re-rectified camera into the station's own (same centre: depth scales by the rays' z ratio)
+        ray = homographies[0] @ self.pixels
+        shape = self.size[::-1]
+        back = cv2.remap(depth, (ray[0] / ray[2]).reshape(shape).astype(np.float32),
+                         (ray[1] / ray[2]).reshape(shape).astype(np.float32), cv2.INTER_NEAREST, borderValue=0)
+        return (back / ray[2].reshape(shape)).astype(np.float32)
 
 
-@dataclass
-class _Station:
-    """One registered frame waiting for its motion-stereo depth from the frame after it."""
+def combine_depths(estimates: list[tuple[np.ndarray, float]], focal: float, config: ReconstructConfig) -> np.ndarray:
+    """One depth map from several of the same camera, each (depth, baseline of the stereo pair that gave it; 0 where
+    none). Each estimate has σ_z = z² σ_d / (f b), at least half a voxel. Two agree when they differ by less than
+    `motion_gate` × the σ of their difference; per pixel, the estimate that most others agree with anchors (ties:
+    the one whose agreeing estimates weigh most, weight 1 / σ²), and the depth is the inverse-variance mean of those
+    that agree with it. A long baseline's false match (a repeated texture, a view too different) is left out where
+    two others agree, and its fine depth is kept wherever they agree with it."""
+    depth = np.stack([d for d, _ in estimates])
+    baseline = np.array([b for _, b in estimates])[:, None, None]
+    valid = depth > 0
+    variance = np.maximum(depth ** 2 * config.sgbm_sigma_disparity / (focal * baseline), config.voxel / 2) ** 2
+    weight = np.where(valid, 1.0 / variance, 0.0)
+    agree = (valid[:, None] & valid[None, :]
+             & ((depth[:, None] - depth[None, :]) ** 2 < config.motion_gate ** 2 * (variance[:, None] + variance[None, :])))
+    support = (agree * weight[None, :]).sum(axis=1)
+    anchor = np.argmax(agree.sum(axis=1) + support / (weight.sum(0) + 1e-12), axis=0)  # most agree; then weight
+    members = np.take_along_axis(agree, anchor[None, None], axis=0)[0] * weight
+    total = members.sum(0)
+    return np.where(total > 0, (members * depth).sum(0) / np.maximum(total, 1e-12), 0.0).astype(np.float32)
 
-    left: np.ndarray  # rectified left image
-    world_from_rect: np.ndarray
-    rig: list  # PairDepth.views
-    motion: list = field(default_factory=list)  # depth maps in the rectified left camera
 
-    @cached_property
-    def nearest(self) -> float:
-        """m: the rig's nearest depth in view (1st percentile), infinite when it has too few; computed once, though
-        each station is paired twice (with the frame before it and the one after)."""
-        depth = self.rig[0][0]
-        return float(np.percentile(depth[depth > 0], 1)) if (depth > 0).sum() >= MIN_DEPTH_PIXELS else np.inf
+class _Rectified:
+    """The registered frames' rectified stereo pairs, read on demand; the `keep` most recently read are held (a
+    frame is matched with its neighbours along the track), so memory does not grow with the number of images."""
 
-    def views(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        """[(depth, image, 4 × 4 world ← view camera)]: the left depth is the motion-stereo depth where there is one
-        (the mean of the two neighbours' where both have it) and the rig's elsewhere."""
-        (depth, image, _), *others = self.rig
-        if self.motion:
-            stack = np.stack(self.motion)
-            count = (stack > 0).sum(0)
-            fine = np.where(count > 0, stack.sum(0) / np.maximum(count, 1), 0.0)
-            depth = np.where(count > 0, fine, depth).astype(np.float32)
-        return [(depth, image, self.world_from_rect)] + [(d, img, self.world_from_rect @ rect_from_view)
-                                                         for d, img, rect_from_view in others]
+    def __init__(self, images: ImageSet, rect: Rectifier, *, keep: int) -> None:
+        self.images, self.rect, self.keep, self.held = images, rect, keep, {}
+
+    def pair(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        if name not in self.held:
+            self.held[name] = self.rect.rectify(cv2.imread(str(self.images.root / "left" / name)),
+                                                cv2.imread(str(self.images.root / "right" / name)))
+            while len(self.held) > self.keep:
+                self.held.pop(next(iter(self.held)))
+        return self.held[name]
+
+
+def _agreeing_left_depth(right: np.ndarray, left: np.ndarray, focal: float, baseline: float,
+                         config: ReconstructConfig) -> np.ndarray:
+    """The right image's depth map with the left one's depth wherever the left image sees the same point (within
+    `motion_gate` σ of the rig's depth): both rectified cameras share their orientation, so a point has the same
+    depth in both, and the left's is the finer (motion stereo). What only the right image sees keeps the rig's."""
+    v, u = np.nonzero(right)
+    z = right[v, u]
+    column = np.rint(u + focal * baseline / z).astype(int)
+    inside = column < left.shape[1]
+    same_point = np.zeros_like(z)
+    same_point[inside] = left[v[inside], column[inside]]
+    gate = config.motion_gate * z ** 2 * config.sgbm_sigma_disparity / (focal * baseline)
+    agree = (same_point > 0) & (np.abs(same_point - z) < gate)
+    out = right.copy()
+    out[v[agree], u[agree]] = same_point[agree]
+    return out
 
 
 def fuse_stereo(images: ImageSet, sparse: SparseModel, config: ReconstructConfig, world_align=None) -> o3d.geometry.TriangleMesh:
-    """TSDF fusion of every registered pair's depth maps (refined by motion stereo with the neighbouring frames
-    when `motion_stereo`) out to the fusion range, the mesh cropped to what the left images see within max_depth;
-    world_align (4 × 4) maps the model into the output frame."""
+    """TSDF fusion of every registered pair's depth maps out to the fusion range, the mesh cropped to what the left
+    images see within max_depth; world_align (4 × 4) maps the model into the output frame. With `motion_stereo`,
+    each left depth map combines the rig's with motion stereo against the `motion_neighbors` registered frames
+    before and after it along the track, and the right map takes the left's depth where both see a point."""
     rect = Rectifier.from_calibrations(images.left, images.right, images.right_from_left)
     depths = PairDepth(rect, config)
     motion = MotionDepth(rect.K, images.left.width, images.left.height, config)
-    rig_nearest = rect.K[0, 0] * rect.baseline / config.sgbm_disparities
+    focal = rect.K[0, 0]
+    rig_nearest = focal * rect.baseline / config.sgbm_disparities
     device = o3d.core.Device("CPU:0")
     vbg = o3d.t.geometry.VoxelBlockGrid(attr_names=("tsdf", "weight", "color"), attr_dtypes=(o3d.core.float32,) * 3,
                                         attr_channels=((1), (1), (3)), voxel_size=config.voxel, block_resolution=16,
@@ -191,42 +216,44 @@ def fuse_stereo(images: ImageSet, sparse: SparseModel, config: ReconstructConfig
     intrinsic = o3d.core.Tensor(rect.K, o3d.core.float64)
     align = np.eye(4) if world_align is None else world_align
     names = [n for n in images.names if n in sparse.world_from_left]
+    poses = [align @ sparse.world_from_left[n] @ rect.left_from_rect for n in names]
+    frames = _Rectified(images, rect, keep=2 * config.motion_neighbors + 1)
     trunc = config.tsdf_truncation
 
-    def integrate(station: _Station) -> None:
-        for depth, image, world_from_view in station.views():
-            if (depth > 0).sum() < MIN_DEPTH_PIXELS:
-                continue
-            extrinsic = o3d.core.Tensor(np.linalg.inv(world_from_view), o3d.core.float64)
-            d_img = o3d.t.geometry.Image(o3d.core.Tensor(depth))
-            c_img = o3d.t.geometry.Image(o3d.core.Tensor(cv2.cvtColor(image, cv2.COLOR_BGR2RGB).astype(np.float32) / 255.0))
-            blocks = vbg.compute_unique_block_coordinates(d_img, intrinsic, extrinsic, 1.0, config.fusion_range,
-                                                          trunc_voxel_multiplier=trunc)
-            vbg.integrate(blocks, d_img, c_img, intrinsic, intrinsic, extrinsic, 1.0, config.fusion_range,
-                          trunc_voxel_multiplier=trunc)
+    def integrate(depth: np.ndarray, image: np.ndarray, world_from_view: np.ndarray) -> None:
+        if (depth > 0).sum() < MIN_DEPTH_PIXELS:
+            return
+        extrinsic = o3d.core.Tensor(np.linalg.inv(world_from_view), o3d.core.float64)
+        d_img = o3d.t.geometry.Image(o3d.core.Tensor(depth))
+        c_img = o3d.t.geometry.Image(o3d.core.Tensor(cv2.cvtColor(image, cv2.COLOR_BGR2RGB).astype(np.float32) / 255.0))
+        blocks = vbg.compute_unique_block_coordinates(d_img, intrinsic, extrinsic, 1.0, config.fusion_range,
+                                                      trunc_voxel_multiplier=trunc)
+        vbg.integrate(blocks, d_img, c_img, intrinsic, intrinsic, extrinsic, 1.0, config.fusion_range,
+                      trunc_voxel_multiplier=trunc)
 
-    pending = None
     with progress("fusing stereo depth", total=len(names)) as advance:
-        for name in names:
+        for i, name in enumerate(names):
             advance(1)
-            left, right = rect.rectify(cv2.imread(str(images.root / "left" / name)),
-                                       cv2.imread(str(images.root / "right" / name)))
-            station = _Station(left, align @ sparse.world_from_left[name] @ rect.left_from_rect, depths.views(left, right))
-            if pending is not None and config.motion_stereo:
-                near = min(pending.nearest, station.nearest)
-                nearest = max(rig_nearest, NEAR_MARGIN * near) if np.isfinite(near) else rig_nearest
-                pair = motion.depths((pending.left, pending.world_from_rect), (left, station.world_from_rect), nearest)
-                if pair is not None:
-                    pending.motion.append(pair[0])
-                    station.motion.append(pair[1])
-            if pending is not None:
-                integrate(pending)
-            pending = station
-        if pending is not None:
-            integrate(pending)
+            left, right = frames.pair(name)
+            pose = poses[i]
+            (depth, _, _), *others = depths.views(left, right)
+            if config.motion_stereo and (depth > 0).sum() >= MIN_DEPTH_PIXELS:
+                nearest = max(rig_nearest, NEAR_MARGIN * float(np.percentile(depth[depth > 0], 1)))
+                estimates = [(depth, rect.baseline)]
+                k = config.motion_neighbors
+                for j in [*range(max(0, i - k), i), *range(i + 1, min(len(names), i + k + 1))]:
+                    fine = motion.depth((left, pose), (frames.pair(names[j])[0], poses[j]), nearest)
+                    if fine is not None:
+                        estimates.append((fine, float(np.linalg.norm(poses[j][:3, 3] - pose[:3, 3]))))
+                depth = combine_depths(estimates, focal, config)
+                others = [(_agreeing_left_depth(d, depth, focal, rect.baseline, config), img, rect_from_view)
+                          for d, img, rect_from_view in others]
+            integrate(depth, left, pose)
+            for d, image, rect_from_view in others:
+                integrate(d, image, pose @ rect_from_view)
     mesh = vbg.extract_triangle_mesh(weight_threshold=config.tsdf_weight_threshold).to_legacy()
-    poses = [align @ sparse.world_from_left[n] for n in names]
-    mesh.remove_vertices_by_mask(~seen_within(np.asarray(mesh.vertices), mesh, poses, images.left, config.max_depth))
+    cameras = [align @ sparse.world_from_left[n] for n in names]
+    mesh.remove_vertices_by_mask(~seen_within(np.asarray(mesh.vertices), mesh, cameras, images.left, config.max_depth))
     return mesh
 
 

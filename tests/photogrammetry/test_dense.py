@@ -9,7 +9,7 @@ import pytest
 from auvpost.geometry import transform_matrix
 from auvpost.io.bag import DiveLog
 from auvpost.photogrammetry.config import ReconstructConfig
-from auvpost.photogrammetry.dense import MotionDepth, PairDepth
+from auvpost.photogrammetry.dense import MotionDepth, PairDepth, combine_depths
 from auvpost.vision.stereo import Rectifier
 from tests.conftest import SAMPLE
 from tests.helpers import scene_distance, truth_track
@@ -59,13 +59,38 @@ def test_motion_stereo_is_finer_than_the_rig_on_the_same_pixels(stations):
     config = ReconstructConfig()
     distance = scene_distance(SAMPLE)
     motion = MotionDepth(rect.K, left_a.shape[1], left_a.shape[0], config)
-    depth_a, depth_b = motion.depths((left_a, pose_a), (left_b, pose_b), nearest=2.0)
+    depth_a = motion.depth((left_a, pose_a), (left_b, pose_b), nearest=2.0)
     rig = PairDepth(rect, config).views(left_a, right_a)[0][0]
     both = (depth_a > 0) & (rig > 0)
     assert both.sum() > 0.35 * (rig > 0).sum()  # 0.6 m further on, the second station shares ~half the view
     fine = _surface_distances(np.where(both, depth_a, 0), rect.K, pose_a, distance)
     coarse = _surface_distances(np.where(both, rig, 0), rect.K, pose_a, distance)
     assert np.median(fine) < 0.6 * np.median(coarse), (np.median(fine), np.median(coarse))
-    # the second station's map is in its own camera: a wrong resampling would put it decimetres off
+    # the other way round, the map is in the second station's camera: a wrong resampling out of the re-rectified
+    # camera would put it decimetres off
+    depth_b = motion.depth((left_b, pose_b), (left_a, pose_a), nearest=2.0)
     assert np.median(_surface_distances(depth_b, rect.K, pose_b, distance)) < 0.015
-    assert motion.depths((left_a, pose_a), (left_a, pose_a), nearest=2.0) is None  # no baseline, no motion stereo
+    assert motion.depth((left_a, pose_a), (left_a, pose_a), nearest=2.0) is None  # no baseline, no motion stereo
+
+
+def test_combined_depth_is_the_precision_weighted_mean_of_the_estimates_that_agree():
+    """Estimates of a known depth map from baselines of 0.2, 0.6 and 1.2 m with σ_z = z² σ_d / (f b); the 1.2 m
+    one is wrong by 0.5 m on a tenth of the pixels (a false match), and one pixel has no estimate at all."""
+    config, focal = ReconstructConfig(), 450.0
+    rng = np.random.default_rng(3)
+    truth = rng.uniform(3.0, 5.0, (200, 200))
+    estimates = []
+    for baseline in (0.2, 0.6, 0.6, 1.2):
+        sigma = truth ** 2 * config.sgbm_sigma_disparity / (focal * baseline)
+        estimates.append((truth + rng.normal(0.0, 1.0, truth.shape) * sigma, baseline))
+    wrong = rng.random(truth.shape) < 0.1
+    estimates[-1][0][wrong] += 0.5
+    for depth, _ in estimates:
+        depth[0, 0] = 0.0
+    combined = combine_depths(estimates, focal, config)
+    assert combined[0, 0] == 0.0
+    error = np.abs(combined - truth)[1:, 1:].ravel()
+    # the inverse-variance mean of the four: σ = σ(1.2 m) / √(1 + 2 / 4 + 1 / 36) ≈ 0.81 σ(1.2 m)
+    best_single = truth ** 2 * config.sgbm_sigma_disparity / (focal * 1.2)
+    assert np.median(error) < 0.9 * np.median(0.6745 * best_single)
+    assert (np.abs(combined - truth)[wrong] < 0.1).mean() > 0.99  # the false matches are left out
