@@ -23,6 +23,8 @@ class ReconstructConfig:
     max_depth: float = 5.0  # m: the model covers the surfaces an image sees within this range (along its ray)
     depth_margin: float = 0.5  # m: stereo depth is fused this much further, so that surfaces near the edge of the
     # range get the observations the TSDF needs; the mesh is then cropped to what the images see within max_depth
+    crop_occlusion_tolerance: float = 0.03  # m: in that crop, a ray that hits the mesh this close before a vertex
+    # still sees it (the fused surface is rough by 1–3 cm at 4–5 m, and would otherwise hide its own far vertices)
     voxel: float = 0.02  # m, TSDF voxel edge
     tsdf_truncation: float = 6.0  # voxels: the TSDF band each side of a depth (wider bands merge thin parts)
     tsdf_weight_threshold: float = 3.0  # depth observations a surface needs to be meshed

@@ -253,7 +253,9 @@ def fuse_stereo(images: ImageSet, sparse: SparseModel, config: ReconstructConfig
                 integrate(d, image, pose @ rect_from_view)
     mesh = vbg.extract_triangle_mesh(weight_threshold=config.tsdf_weight_threshold).to_legacy()
     cameras = [align @ sparse.world_from_left[n] for n in names]
-    mesh.remove_vertices_by_mask(~seen_within(np.asarray(mesh.vertices), mesh, cameras, images.left, config.max_depth))
+    seen = seen_within(np.asarray(mesh.vertices), mesh, cameras, images.left, config.max_depth,
+                       occlusion_tolerance=config.crop_occlusion_tolerance)
+    mesh.remove_vertices_by_mask(~seen)
     return mesh
 
 
