@@ -36,7 +36,8 @@ class ReconstructConfig:
     sgbm_all_paths: bool = True  # aggregate along all 8 paths (MODE_HH) instead of the 3-way approximation
     motion_stereo: bool = True  # refine each left depth map by SGBM with the frames before and after it along the
     # track (longer baselines than the rig's: finer depth on the far surfaces)
-    motion_neighbors: int = 2  # registered frames each side matched with a left image (the sample's: 0.6, 1.2 m)
+    motion_neighbors: int = 1  # registered frames each side whose two images are matched with a left image
+    # (the sample's: 0.6 m away, ± the rig's 0.2 m)
     motion_min_baseline: float = 0.3  # m between the two stations: shorter adds little to the rig's baseline
     motion_max_baseline: float = 1.5  # m: longer and the views differ too much for block matching
     motion_max_angle: float = 15.0  # deg between the two optical axes

@@ -75,10 +75,10 @@ class PairDepth:
 
 
 class MotionDepth:
-    """Depth maps from one camera at two stations (motion stereo): the rectified left images of two registered
-    frames, re-rectified about the baseline between their centres, matched by SGBM. The stations are a few times the
-    rig's baseline apart (frames before and after along the pass), so a surface 3–5 m away gets a few times finer
-    depth (depth σ ∝ z² / baseline) than from the rig alone."""
+    """Depth maps from two stations of the rig's cameras (motion stereo): a rectified left image and a rectified
+    image of another registered frame, re-rectified about the baseline between their centres, matched by SGBM. The
+    stations are a few times the rig's baseline apart (frames before and after along the pass), so a surface 3–5 m
+    away gets a few times finer depth (depth σ ∝ z² / baseline) than from the rig alone."""
 
     def __init__(self, K: np.ndarray, width: int, height: int, config: ReconstructConfig) -> None:
         self.K, self.kinv, self.size, self.config = K, np.linalg.inv(K), (width, height), config
@@ -202,8 +202,9 @@ def _agreeing_left_depth(right: np.ndarray, left: np.ndarray, focal: float, base
 def fuse_stereo(images: ImageSet, sparse: SparseModel, config: ReconstructConfig, world_align=None) -> o3d.geometry.TriangleMesh:
     """TSDF fusion of every registered pair's depth maps out to the fusion range, the mesh cropped to what the left
     images see within max_depth; world_align (4 × 4) maps the model into the output frame. With `motion_stereo`,
-    each left depth map combines the rig's with motion stereo against the `motion_neighbors` registered frames
-    before and after it along the track, and the right map takes the left's depth where both see a point."""
+    each left depth map combines the rig's with motion stereo against both images of the `motion_neighbors`
+    registered frames before and after it along the track, and the right map takes the left's depth where both
+    see a point."""
     rect = Rectifier.from_calibrations(images.left, images.right, images.right_from_left)
     depths = PairDepth(rect, config)
     motion = MotionDepth(rect.K, images.left.width, images.left.height, config)
@@ -242,9 +243,10 @@ def fuse_stereo(images: ImageSet, sparse: SparseModel, config: ReconstructConfig
                 estimates = [(depth, rect.baseline)]
                 k = config.motion_neighbors
                 for j in [*range(max(0, i - k), i), *range(i + 1, min(len(names), i + k + 1))]:
-                    fine = motion.depth((left, pose), (frames.pair(names[j])[0], poses[j]), nearest)
-                    if fine is not None:
-                        estimates.append((fine, float(np.linalg.norm(poses[j][:3, 3] - pose[:3, 3]))))
+                    for image, world_from_view in zip(frames.pair(names[j]), (poses[j], poses[j] @ depths.left_from_right)):
+                        fine = motion.depth((left, pose), (image, world_from_view), nearest)
+                        if fine is not None:
+                            estimates.append((fine, float(np.linalg.norm(world_from_view[:3, 3] - pose[:3, 3]))))
                 depth = combine_depths(estimates, focal, config)
                 others = [(_agreeing_left_depth(d, depth, focal, rect.baseline, config), img, rect_from_view)
                           for d, img, rect_from_view in others]
