@@ -9,7 +9,7 @@ import pytest
 from auvpost.geometry import transform_matrix
 from auvpost.io.bag import DiveLog
 from auvpost.photogrammetry.config import ReconstructConfig
-from auvpost.photogrammetry.dense import MotionDepth, PairDepth, combine_depths
+from auvpost.photogrammetry.dense import MotionDepth, PairDepth, _agreeing_left_depth, combine_depths
 from auvpost.vision.stereo import Rectifier
 from tests.conftest import SAMPLE
 from tests.helpers import scene_distance, truth_track
@@ -94,3 +94,21 @@ def test_combined_depth_is_the_precision_weighted_mean_of_the_estimates_that_agr
     best_single = truth ** 2 * config.sgbm_sigma_disparity / (focal * 1.2)
     assert np.median(error) < 0.9 * np.median(0.6745 * best_single)
     assert (np.abs(combined - truth)[wrong] < 0.1).mean() > 0.99  # the false matches are left out
+
+
+def test_right_map_takes_the_left_depth_of_the_same_points(stations):
+    """Where the left image sees the right one's point, the right map carries the left's (here: motion-stereo)
+    depth: on the true surface, finer than the rig's own; a wrong column shift would take the depth of other points."""
+    rect, ((left_a, right_a, pose_a), (left_b, _, pose_b)) = stations
+    config = ReconstructConfig()
+    distance = scene_distance(SAMPLE)
+    (rig_left, _, _), (rig_right, _, right_from_view) = PairDepth(rect, config).views(left_a, right_a)
+    fine_left = MotionDepth(rect.K, left_a.shape[1], left_a.shape[0], config).depth((left_a, pose_a), (left_b, pose_b), 2.0)
+    fine_left = np.where(fine_left > 0, fine_left, rig_left)
+    right = _agreeing_left_depth(rig_right, fine_left, rect.K[0, 0], rect.baseline, config)
+    changed = (right != rig_right) & (right > 0)
+    assert changed.sum() > 0.3 * (rig_right > 0).sum()
+    pose_right = pose_a @ right_from_view
+    after = _surface_distances(np.where(changed, right, 0), rect.K, pose_right, distance)
+    before = _surface_distances(np.where(changed, rig_right, 0), rect.K, pose_right, distance)
+    assert np.median(after) < 0.7 * np.median(before), (np.median(after), np.median(before))
