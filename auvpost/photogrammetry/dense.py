@@ -144,6 +144,11 @@ class MotionDepth:
         return (back / ray[2].reshape(shape)).astype(np.float32)
 
 
+def _depth_sigma(depth: np.ndarray, baseline, focal: float, config: ReconstructConfig) -> np.ndarray:
+    """σ_z = z² σ_d / (f b) of a stereo depth from a pair `baseline` m apart (ALGORITHMS.md §4)."""
+    return depth ** 2 * config.sgbm_sigma_disparity / (focal * baseline)
+
+
 def combine_depths(estimates: list[tuple[np.ndarray, float]], focal: float, config: ReconstructConfig) -> np.ndarray:
     """One depth map from several of the same camera, each (depth, baseline of the stereo pair that gave it; 0 where
     none). Each estimate has σ_z = z² σ_d / (f b), at least half a voxel. Two agree when they differ by less than
@@ -154,7 +159,7 @@ def combine_depths(estimates: list[tuple[np.ndarray, float]], focal: float, conf
     depth = np.stack([d for d, _ in estimates])
     baseline = np.array([b for _, b in estimates])[:, None, None]
     valid = depth > 0
-    variance = np.maximum(depth ** 2 * config.sgbm_sigma_disparity / (focal * baseline), config.voxel / 2) ** 2
+    variance = np.maximum(_depth_sigma(depth, baseline, focal, config), config.voxel / 2) ** 2
     weight = np.where(valid, 1.0 / variance, 0.0)
     agree = (valid[:, None] & valid[None, :]
              & ((depth[:, None] - depth[None, :]) ** 2 < config.motion_gate ** 2 * (variance[:, None] + variance[None, :])))
@@ -192,7 +197,7 @@ def _agreeing_left_depth(right: np.ndarray, left: np.ndarray, focal: float, base
     inside = column < left.shape[1]
     same_point = np.zeros_like(z)
     same_point[inside] = left[v[inside], column[inside]]
-    gate = config.motion_gate * z ** 2 * config.sgbm_sigma_disparity / (focal * baseline)
+    gate = config.motion_gate * _depth_sigma(z, baseline, focal, config)
     agree = (same_point > 0) & (np.abs(same_point - z) < gate)
     out = right.copy()
     out[v[agree], u[agree]] = same_point[agree]
