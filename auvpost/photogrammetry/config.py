@@ -32,7 +32,9 @@ class ReconstructConfig:
     sgbm_disparities: int = 64  # a multiple of 16; the nearest depth is f·b / this (1.4 m for the sample's rig)
     sgbm_block: int = 5
     sgbm_p1: float = 4.0  # SGBM smoothness penalties, × 3 channels × block²: a ±1 px disparity change between
-    sgbm_p2: float = 16.0  # neighbours, and any larger one (OpenCV's usual 8 and 32 flatten the textured surfaces)
+    sgbm_p2: float = 24.0  # neighbours, and any larger one (OpenCV's usual 8 and 32 flatten the textured surfaces)
+    sgbm_uniqueness: int = 25  # %: a disparity is kept only where its cost beats every other (beyond ±1 px) by
+    # this margin; the far, faint surfaces' ambiguous matches are dropped rather than fused (OpenCV's usual 10)
     sgbm_all_paths: bool = True  # aggregate along all 8 paths (MODE_HH) instead of the 3-way approximation
     motion_stereo: bool = True  # refine each left depth map by SGBM with the frames before and after it along the
     # track (longer baselines than the rig's: finer depth on the far surfaces)

@@ -31,7 +31,7 @@ def _sgbm(config: ReconstructConfig, min_disparity: int, disparities: int):
     mode = cv2.STEREO_SGBM_MODE_HH if config.sgbm_all_paths else cv2.STEREO_SGBM_MODE_SGBM_3WAY
     return cv2.StereoSGBM_create(minDisparity=min_disparity, numDisparities=disparities, blockSize=b,
                                  P1=int(config.sgbm_p1 * 3 * b ** 2), P2=int(config.sgbm_p2 * 3 * b ** 2),
-                                 uniquenessRatio=10, speckleWindowSize=100, speckleRange=2, mode=mode)
+                                 uniquenessRatio=config.sgbm_uniqueness, speckleWindowSize=100, speckleRange=2, mode=mode)
 
 
 def _range_per_depth(K: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
