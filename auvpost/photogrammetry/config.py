@@ -26,7 +26,7 @@ class ReconstructConfig:
     crop_occlusion_tolerance: float = 0.03  # m: in that crop, a ray that hits the mesh this close before a vertex
     # still sees it (the fused surface is rough by 1–3 cm at 4–5 m, and would otherwise hide its own far vertices)
     voxel: float = 0.02  # m, TSDF voxel edge
-    tsdf_truncation: float = 6.0  # voxels: the TSDF band each side of a depth (wider bands merge thin parts)
+    tsdf_truncation: float = 5.0  # voxels: the TSDF band each side of a depth (wider bands merge thin parts)
     tsdf_weight_threshold: float = 3.0  # depth observations a surface needs to be meshed
     right_depth: bool = True  # fuse the right image's depth map too (sees past the left one's occlusions)
     sgbm_disparities: int = 64  # a multiple of 16; the nearest depth is f·b / this (1.4 m for the sample's rig)
