@@ -204,6 +204,24 @@ def _agreeing_left_depth(right: np.ndarray, left: np.ndarray, focal: float, base
     return out
 
 
+def canonical_order(mesh: o3d.geometry.TriangleMesh) -> o3d.geometry.TriangleMesh:
+    """The same mesh with its vertices sorted by position and its triangles by vertex index. Marching cubes lists
+    them in the order of the TSDF's hash map, which its threads fill differently from run to run; decimation is
+    greedy in that order, so without this the same depth maps would give different models."""
+    vertices = np.asarray(mesh.vertices)
+    order = np.lexsort(vertices.T[::-1])
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    triangles = rank[np.asarray(mesh.triangles)]
+    first = np.argmin(triangles, axis=1)[:, None]  # each triangle rotated to start at its smallest index (the
+    triangles = np.take_along_axis(triangles, (first + np.arange(3)) % 3, axis=1)  # winding kept)
+    triangles = triangles[np.lexsort(triangles.T[::-1])]
+    out = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(vertices[order]), o3d.utility.Vector3iVector(triangles))
+    if mesh.has_vertex_colors():
+        out.vertex_colors = o3d.utility.Vector3dVector(np.asarray(mesh.vertex_colors)[order])
+    return out
+
+
 def fuse_stereo(images: ImageSet, sparse: SparseModel, config: ReconstructConfig, world_align=None) -> o3d.geometry.TriangleMesh:
     """TSDF fusion of every registered pair's depth maps out to the fusion range, the mesh cropped to what the left
     images see within max_depth; world_align (4 × 4) maps the model into the output frame. With `motion_stereo`,
@@ -258,7 +276,7 @@ def fuse_stereo(images: ImageSet, sparse: SparseModel, config: ReconstructConfig
             integrate(depth, left, pose)
             for d, image, rect_from_view in others:
                 integrate(d, image, pose @ rect_from_view)
-    mesh = vbg.extract_triangle_mesh(weight_threshold=config.tsdf_weight_threshold).to_legacy()
+    mesh = canonical_order(vbg.extract_triangle_mesh(weight_threshold=config.tsdf_weight_threshold).to_legacy())
     cameras = [align @ sparse.world_from_left[n] for n in names]
     seen = seen_within(np.asarray(mesh.vertices), mesh, cameras, images.left, config.max_depth,
                        occlusion_tolerance=config.crop_occlusion_tolerance)

@@ -1,15 +1,17 @@
 """The stereo depth maps that the TSDF fuses (the rig's and motion stereo's), back-projected with the true camera
-poses, against the true surface."""
+poses, against the true surface; and the fused mesh's order, which must not change the model."""
 
 from __future__ import annotations
 
 import numpy as np
+import open3d as o3d
 import pytest
 
 from auvpost.geometry import transform_matrix
 from auvpost.io.bag import DiveLog
 from auvpost.photogrammetry.config import ReconstructConfig
-from auvpost.photogrammetry.dense import MotionDepth, PairDepth, _agreeing_left_depth, combine_depths
+from auvpost.photogrammetry.dense import (MotionDepth, PairDepth, _agreeing_left_depth, canonical_order, clean,
+                                          combine_depths)
 from auvpost.vision.stereo import Rectifier
 from tests.conftest import SAMPLE
 from tests.helpers import scene_distance, truth_track
@@ -112,3 +114,24 @@ def test_right_map_takes_the_left_depth_of_the_same_points(stations):
     after = _surface_distances(np.where(changed, right, 0), rect.K, pose_right, distance)
     before = _surface_distances(np.where(changed, rig_right, 0), rect.K, pose_right, distance)
     assert np.median(after) < 0.7 * np.median(before), (np.median(after), np.median(before))
+
+
+def _shuffled(mesh: o3d.geometry.TriangleMesh, seed: int) -> o3d.geometry.TriangleMesh:
+    """The same surface with its vertices and triangles listed in another order (as another fusion run gives)."""
+    rng = np.random.default_rng(seed)
+    vertices, triangles = np.asarray(mesh.vertices), np.asarray(mesh.triangles)
+    order = rng.permutation(len(vertices))
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    return o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(vertices[order]),
+                                     o3d.utility.Vector3iVector(rank[triangles][rng.permutation(len(triangles))]))
+
+
+def test_the_same_fused_surface_in_any_order_gives_the_same_model():
+    surface = o3d.geometry.TriangleMesh.create_sphere(radius=1.0, resolution=40)
+    models = [clean(canonical_order(_shuffled(surface, seed)), 500) for seed in (1, 2)]
+    assert np.array_equal(np.asarray(models[0].vertices), np.asarray(models[1].vertices))
+    assert np.array_equal(np.asarray(models[0].triangles), np.asarray(models[1].triangles))
+    # the order changes nothing but the listing: the same surface, facing the same way
+    normals = np.asarray(models[0].vertex_normals)
+    assert (np.sum(normals * np.asarray(models[0].vertices), axis=1) > 0).all()
