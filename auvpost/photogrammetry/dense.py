@@ -210,11 +210,10 @@ def canonical_order(mesh: o3d.geometry.TriangleMesh) -> o3d.geometry.TriangleMes
     greedy in that order, so without this the same depth maps would give different models."""
     vertices = np.asarray(mesh.vertices)
     order = np.lexsort(vertices.T[::-1])
-    rank = np.empty_like(order)
-    rank[order] = np.arange(len(order))
-    triangles = rank[np.asarray(mesh.triangles)]
-    first = np.argmin(triangles, axis=1)[:, None]  # each triangle rotated to start at its smallest index (the
-    triangles = np.take_along_axis(triangles, (first + np.arange(3)) % 3, axis=1)  # winding kept)
+    triangles = np.argsort(order)[np.asarray(mesh.triangles)]  # each vertex's index in the sorted list
+    # each triangle rotated to start at its smallest index, which keeps its winding
+    first = np.argmin(triangles, axis=1)[:, None]
+    triangles = np.take_along_axis(triangles, (first + np.arange(3)) % 3, axis=1)
     triangles = triangles[np.lexsort(triangles.T[::-1])]
     out = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(vertices[order]), o3d.utility.Vector3iVector(triangles))
     if mesh.has_vertex_colors():
@@ -240,7 +239,8 @@ def fuse_stereo(images: ImageSet, sparse: SparseModel, config: ReconstructConfig
     intrinsic = o3d.core.Tensor(rect.K, o3d.core.float64)
     align = np.eye(4) if world_align is None else world_align
     names = [n for n in images.names if n in sparse.world_from_left]
-    poses = [align @ sparse.world_from_left[n] @ rect.left_from_rect for n in names]
+    cameras = [align @ sparse.world_from_left[n] for n in names]  # world ← left camera
+    poses = [camera @ rect.left_from_rect for camera in cameras]  # world ← rectified left camera
     frames = _Rectified(images, rect, keep=2 * config.motion_neighbors + 1)
     trunc = config.tsdf_truncation
 
@@ -277,7 +277,6 @@ def fuse_stereo(images: ImageSet, sparse: SparseModel, config: ReconstructConfig
             for d, image, rect_from_view in others:
                 integrate(d, image, pose @ rect_from_view)
     mesh = canonical_order(vbg.extract_triangle_mesh(weight_threshold=config.tsdf_weight_threshold).to_legacy())
-    cameras = [align @ sparse.world_from_left[n] for n in names]
     seen = seen_within(np.asarray(mesh.vertices), mesh, cameras, images.left, config.max_depth,
                        occlusion_tolerance=config.crop_occlusion_tolerance)
     mesh.remove_vertices_by_mask(~seen)

@@ -121,10 +121,8 @@ def _shuffled(mesh: o3d.geometry.TriangleMesh, seed: int) -> o3d.geometry.Triang
     rng = np.random.default_rng(seed)
     vertices, triangles = np.asarray(mesh.vertices), np.asarray(mesh.triangles)
     order = rng.permutation(len(vertices))
-    rank = np.empty_like(order)
-    rank[order] = np.arange(len(order))
-    return o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(vertices[order]),
-                                     o3d.utility.Vector3iVector(rank[triangles][rng.permutation(len(triangles))]))
+    triangles = np.argsort(order)[triangles][rng.permutation(len(triangles))]
+    return o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(vertices[order]), o3d.utility.Vector3iVector(triangles))
 
 
 def test_the_same_fused_surface_in_any_order_gives_the_same_model():
