@@ -3,17 +3,30 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# The exact versions the suite was last green with; pyproject.toml keeps the lower bounds for library users.
+LOCK := requirements.lock
 
-.PHONY: demo test bench clean-venv
+.PHONY: demo test bench lock clean-venv
 
-$(STAMP): pyproject.toml
+# A new venv whenever the lock or pyproject.toml changes, installed from the lock only (pip, setuptools included),
+# so that `pip freeze --all` equals the lock (tests/test_lock.py checks it).
+$(STAMP): pyproject.toml $(LOCK)
 	@# system packages: libusb-1.0 for open3d; chromium to check the HTML report in the tests
 	@if [ "$$(id -u)" = 0 ] && { ! ldconfig -p | grep -q libusb-1.0 || ! command -v chromium >/dev/null; }; then \
 	  apt-get update -q && apt-get install -y -q libusb-1.0-0 chromium; fi
-	$(PY) -m venv $(VENV)
-	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e '.[test,bench]'
+	$(PY) -m venv --clear $(VENV)
+	$(BIN)/pip install -q -c $(LOCK) pip setuptools
+	$(BIN)/pip install -q --no-build-isolation -c $(LOCK) -e '.[test,bench]'
 	touch $(STAMP)
+
+# Upgrade the lock deliberately: the newest versions pyproject.toml allows, in a scratch venv; then `make test`
+# installs them and must pass before the new lock is committed.
+lock:
+	$(PY) -m venv --clear .venv-lock
+	.venv-lock/bin/pip install -q --upgrade pip setuptools
+	.venv-lock/bin/pip install -q --no-build-isolation -e '.[test,bench]'
+	.venv-lock/bin/pip freeze --all --exclude-editable > $(LOCK)
+	rm -rf .venv-lock
 
 # The main job on the bundled sample dive; grows with every step auvpost gains.
 demo: $(STAMP)

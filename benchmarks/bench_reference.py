@@ -3,7 +3,8 @@
     .venv/bin/python benchmarks/bench_reference.py
 
 Random models of N CPs, σ = 1 cm, a quarter of the CPs hidden, the rest of the M cloud points outliers; five
-frames per cell; the exhaustive search has a 2 s cap per frame (a capped frame counts as not identified).
+frames per cell; the exhaustive search stops after the default check budget per frame (a capped frame counts as not
+identified).
 Prints the table (median ms per frame and correct-assignment rate for both) and the last line
 clique_ms_N20_M200=X (goal ≤ 100 ms, and every cell with M ≤ 60 under 50 ms).
 """
@@ -17,11 +18,12 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from auvpost.referencing.config import ReferenceConfig  # noqa: E402
 from auvpost.referencing.identify import identify_clique, identify_exhaustive  # noqa: E402
 from tests.referencing.test_identify import scene  # noqa: E402
 
 FRAMES = 5
-CAP = 2.0
+MAX_CHECKS = ReferenceConfig().exhaustive_max_checks
 
 
 def main() -> None:
@@ -37,7 +39,7 @@ def main() -> None:
                 got = identify_clique(model, cloud, sigma=0.01)
                 c_ms.append(1000 * (time.perf_counter() - t0))
                 c_ok += got.best == truth and not got.ambiguous
-                ex = identify_exhaustive(model, cloud, sigma=0.01, time_cap=CAP)
+                ex = identify_exhaustive(model, cloud, sigma=0.01, max_checks=MAX_CHECKS)
                 e_ms.append(1000 * ex.seconds)
                 capped += not ex.finished
                 e_ok += ex.finished and ex.best is not None and set(ex.best.items()) <= set(truth.items())

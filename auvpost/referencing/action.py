@@ -238,9 +238,9 @@ def _identify_set(s: CpSet, prior: Prior, predicted: np.ndarray, world_from_rect
     rotation = (np.linalg.inv(prior.world_from_object) @ world_from_rect)[:3, :3]  # object ← camera, from the prior
     if cfg.method is Method.EXHAUSTIVE:
         sigma = float(np.median(np.sqrt(np.linalg.eigvalsh(cov)[:, -1])))
-        ident = identify_exhaustive(s.points, pts, sigma=sigma, time_cap=cfg.exhaustive_time_cap)
+        ident = identify_exhaustive(s.points, pts, sigma=sigma, max_checks=cfg.exhaustive_max_checks)
         if not ident.finished:
-            res.reason = "exhaustive search hit its time cap"
+            res.reason = "exhaustive search hit its check budget"
             return res
     else:
         ident = identify_clique(s.points, pts, cov=cov, allowed=allowed[cand], rotation=rotation,

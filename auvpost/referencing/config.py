@@ -10,7 +10,7 @@ from auvpost.vision.stereo import StereoSettings
 
 class Method(StrEnum):
     CLIQUE = "clique"  # consistency graph + maximum clique (default)
-    EXHAUSTIVE = "exhaustive"  # the paper's structural-coherence search, with a time cap per frame
+    EXHAUSTIVE = "exhaustive"  # the paper's structural-coherence search, with a check budget per frame
 
 
 @dataclass
@@ -34,7 +34,7 @@ class ReferenceConfig:
     tracking_heading_sigma_deg: float = 0.5
     tracking_min_points: int = 3  # the tight gate makes 3 identified CPs safe
     same_pose_tolerance: float = 0.1  # m: assignments whose poses place every CP within this are one answer
-    exhaustive_time_cap: float = 2.0  # s per frame
+    exhaustive_max_checks: int = 200_000  # subsets sorted or compared per frame (about 2 s on the 2-core CI machine)
     refine_min_rate: float = 0.5  # --refine-model keeps the CPs identified in at least this share of the frames
     # that had them in view
     stereo: StereoSettings = field(default_factory=StereoSettings)

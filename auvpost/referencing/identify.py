@@ -3,7 +3,7 @@
 Two methods give the same answer wherever the exhaustive one finishes:
 - `identify_exhaustive`: the paper's search as written — n-subsets of the cloud from n = min(N, M) down to 3
   whose sorted pairwise distances equal (within tolerance) those of an n-subset of the model, first match wins,
-  then each point identified from the pairs of equal distances it takes part in; with a time cap.
+  then each point identified from the pairs of equal distances it takes part in; with a budget of checks.
 - `identify_clique`: candidate correspondences (cloud point, CP) as graph vertices, joined where the two
   distances agree within their tolerance; the maximum clique is the largest coherent assignment. Then a
   re-inclusion pass adds CPs whose predicted position (from the fitted pose) has a cloud point within 4 σ.
@@ -29,7 +29,7 @@ REINCLUDE_GATE = 4.03  # Mahalanobis radius of re-inclusion: 99.9 % of a 3-D Gau
 
 @dataclass
 class Identification:
-    """CP assignments: each is a dict cloud index → model index. `finished` is False when a time cap hit."""
+    """CP assignments: each is a dict cloud index → model index. `finished` is False when the check budget ran out."""
 
     assignments: list[dict[int, int]] = field(default_factory=list)
     finished: bool = True
@@ -177,9 +177,10 @@ def _reinclude(model, cloud, pairs, cov, sigma):
             return pairs
 
 
-def identify_exhaustive(model: np.ndarray, cloud: np.ndarray, *, sigma: float = 0.01, time_cap: float = 2.0
+def identify_exhaustive(model: np.ndarray, cloud: np.ndarray, *, sigma: float = 0.01, max_checks: int = 200_000
                         ) -> Identification:
-    """The paper's structural-coherence search (ALGORITHMS.md §4 step 2), exactly as written, with a time cap."""
+    """The paper's structural-coherence search (ALGORITHMS.md §4 step 2), exactly as written, stopped after
+    max_checks subsets sorted or compared (a count, not a time, so that where it stops does not depend on the machine)."""
     t0 = time.perf_counter()
     n_model, m = len(model), len(cloud)
     dm, dc = _distances(model), _distances(cloud)
@@ -194,6 +195,9 @@ def identify_exhaustive(model: np.ndarray, cloud: np.ndarray, *, sigma: float = 
             dists = np.sort(dc[np.ix_(cs, cs)][iu])
             k = 0
             while True:
+                checks += 1
+                if checks > max_checks:
+                    return Identification([], False, time.perf_counter() - t0)
                 if k == len(model_sets):
                     ms = next(model_iter, None)
                     if ms is None:
@@ -201,9 +205,6 @@ def identify_exhaustive(model: np.ndarray, cloud: np.ndarray, *, sigma: float = 
                     model_sets.append((ms, np.sort(dm[np.ix_(ms, ms)][iu])))
                 ms, mdists = model_sets[k]
                 k += 1
-                checks += 1
-                if checks % 256 == 0 and time.perf_counter() - t0 > time_cap:
-                    return Identification([], False, time.perf_counter() - t0)
                 if np.all(np.abs(dists - mdists) <= tol):
                     for a in _point_identities(cs, ms, dc, dm, tol):
                         if a not in found:

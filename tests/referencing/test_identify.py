@@ -30,9 +30,8 @@ def scene(seed: int, n: int, m: int, *, hidden: float = 0.25, sigma: float = 0.0
 @given(st.integers(0, 10_000), st.integers(4, 8), st.integers(0, 4))
 def test_clique_gives_the_exhaustive_assignment(seed, n, extra):
     model, cloud, _ = scene(seed, n, max(3, n - 1 + extra))
-    exhaustive = identify_exhaustive(model, cloud, sigma=0.01, time_cap=5.0)
-    if not exhaustive.finished:
-        return
+    exhaustive = identify_exhaustive(model, cloud, sigma=0.01, max_checks=10**6)  # ≤ 8 CPs, ≤ 11 points: < 10⁵
+    assert exhaustive.finished
     clique = identify_clique(model, cloud, sigma=0.01, reinclude=False)
     assert clique.assignments == exhaustive.assignments
 

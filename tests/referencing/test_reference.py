@@ -77,9 +77,9 @@ def test_rerun_is_skipped(referenced):
     assert result.exit_code == 0 and "skipped" in result.stdout
 
 
-def test_exhaustive_method_agrees_with_clique_or_reports_its_time_cap(referenced, tmp_path):
-    """The paper's search on real frames (40–90 candidate points) runs into its time cap, and says so; wherever it
-    finishes its CPs are the clique's (the agreement itself is property-tested in test_identify.py)."""
+def test_exhaustive_method_agrees_with_clique_or_reports_its_budget(referenced, tmp_path):
+    """The paper's search on real frames (40–90 candidate points) runs out of its check budget, and says so;
+    wherever it finishes its CPs are the clique's (the agreement itself is property-tested in test_identify.py)."""
     _, _, rows = referenced
     result = run_cli("--quiet", "reference", SAMPLE, "--out", tmp_path, "--method", "exhaustive",
                      "--start", "178.4", "--stop", "179.6")
@@ -91,7 +91,7 @@ def test_exhaustive_method_agrees_with_clique_or_reports_its_time_cap(referenced
         if r["referenced"] == "1":
             assert r["cps"] == clique[r["t"]]["cps"], r["t"]
         else:
-            assert r["reason"] == "exhaustive search hit its time cap"
+            assert r["reason"] == "exhaustive search hit its check budget"
 
 
 def test_bad_input_is_one_clear_line(tmp_path):
