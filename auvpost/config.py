@@ -89,7 +89,10 @@ def overlay(obj: object, values: dict, where: str = "config") -> object:
             changes[key] = overlay(current, value, f"{where}.{key}")
         else:
             changes[key] = _coerce(value, hints[key], f"{where}.{key}")
-    return dataclasses.replace(obj, **changes)
+    try:
+        return dataclasses.replace(obj, **changes)
+    except ConfigError as err:  # a section's own range check (check_options) names the option; say where it came from
+        raise ConfigError(f"{where}.{err}", hint=err.hint) from None
 
 
 def load_yaml(path: Path) -> dict:

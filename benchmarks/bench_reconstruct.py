@@ -27,8 +27,8 @@ from auvpost.config import Config, overlay  # noqa: E402
 from auvpost.io.bag import DiveLog  # noqa: E402
 from auvpost.photogrammetry.images import from_dive  # noqa: E402
 from auvpost.photogrammetry.sfm import run_sfm, similarity  # noqa: E402
-from auvpost.planning.coverage import camera_poses  # noqa: E402
-from auvpost.sim.navigation import load_trajectory  # noqa: E402
+from auvpost.io.nav import camera_poses  # noqa: E402
+from auvpost.io.truth import load_trajectory  # noqa: E402
 from common import SAMPLE  # noqa: E402
 
 

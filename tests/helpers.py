@@ -15,7 +15,7 @@ from auvpost.io.nav import GapPolicy, NavTrack
 from auvpost.io import encode
 from auvpost.io.records import NavSample, SonarPing, Transform
 from auvpost.io.writer import LogFormat, LogWriter
-from auvpost.sim.navigation import load_trajectory
+from auvpost.io.truth import load_trajectory
 
 
 def run_cli(*args: str):

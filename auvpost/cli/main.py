@@ -14,7 +14,7 @@ from rich.console import Console
 from rich.table import Table
 
 from auvpost import progress
-from auvpost.errors import AuvpostError
+from auvpost.errors import AuvpostError, save_traceback
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Offline post-processing of AUV inspection dives.")
@@ -34,17 +34,31 @@ def _root(
                         stream=sys.stderr)
 
 
+EXIT_INPUT = 2  # the user's input or environment: one line says what and what to do
+EXIT_BUG = 70  # EX_SOFTWARE: anything else is a bug of auvpost's; its traceback is saved, not shown
+
+
 def guarded(fn):
-    """Turn auvpost's own errors into one line on stderr and exit code 2 (a traceback with --debug)."""
+    """The one error boundary of every command: auvpost's own errors → one line on stderr, exit 2; anything
+    unexpected → one line naming the saved traceback, exit 70; --debug shows the traceback instead."""
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         try:
             return fn(*args, **kwargs)
+        except (typer.Exit, typer.Abort, typer.TyperException):  # typer's own exits and usage errors
+            raise
         except AuvpostError as err:
             if _state["debug"]:
                 raise
             typer.echo(f"error: {err.one_line()}", err=True)
-            raise typer.Exit(2) from None
+            raise typer.Exit(EXIT_INPUT) from None
+        except Exception as err:  # noqa: BLE001 — the boundary: nothing unexpected leaves as a bare traceback
+            if _state["debug"]:
+                raise
+            where = save_traceback(err, kwargs.get("out") or kwargs.get("ws"))
+            typer.echo(f"internal error: {type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''} "
+                       f"(a bug; the traceback is in {where})", err=True)
+            raise typer.Exit(EXIT_BUG) from None
     return wrapper
 
 
@@ -202,6 +216,7 @@ def reference(
 
 
 @app.command()
+@guarded
 def run(
     pipeline: Annotated[Path, typer.Argument(help="A pipeline file, e.g. pipelines/survey.yaml.")],
     dives: Annotated[Optional[list[Path]], typer.Argument(metavar="DIVE...", help="Dive folders or bare logs.")] = None,

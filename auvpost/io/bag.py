@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import re
 from collections import deque
@@ -23,6 +24,16 @@ log = logging.getLogger("auvpost")
 
 _AUX_HINT = re.compile(r"dead_?reckon|dvl|usbl|lbl|fix|raw|gps|gnss|ins_raw", re.I)
 _LOG_SUFFIXES = (".bag", ".mcap", ".db3")
+
+
+@contextlib.contextmanager
+def _malformed(topic: str, record_ns: int) -> Iterator[None]:
+    """A message whose content cannot be decoded (empty, short or inconsistent arrays) as one IngestError."""
+    try:
+        yield
+    except (ValueError, IndexError, KeyError, TypeError, AttributeError) as err:
+        raise IngestError(f"topic {topic}: the message recorded at {record_ns / 1e9:.3f} s is malformed: {err}",
+                          hint="drop the topic or the message (e.g. with rosbags-convert), or name another with --sonar-topic") from None
 
 
 @dataclass
@@ -222,8 +233,10 @@ class DiveLog:
 
     def navigation(self, *, start: float | None = None, stop: float | None = None) -> Iterator[NavSample]:
         topic = self.topic_for(Role.NAVIGATION)
-        for _, msgtype, _, msg in self.messages([topic], start=start, stop=stop):
-            yield decode.navigation(msg, msgtype)
+        for _, msgtype, ts, msg in self.messages([topic], start=start, stop=stop):
+            with _malformed(topic, ts):
+                sample = decode.navigation(msg, msgtype)
+            yield sample
 
     def nav_track(self) -> NavTrack:
         """The whole navigation track (small: a few floats per sample), for interpolation at sensor times."""
@@ -237,8 +250,10 @@ class DiveLog:
                 f"topic {topic} has type {msgtype}, which auvpost cannot decode as sonar",
                 hint=f"supported: {', '.join(decode.SONAR_TYPES)}",
             )
-        for _, mtype, _, msg in self.messages([topic], start=start, stop=stop):
-            yield decode.sonar(msg, mtype, convention=self.options.sonar_convention, max_range=self.options.sonar_max_range)
+        for _, mtype, ts, msg in self.messages([topic], start=start, stop=stop):
+            with _malformed(topic, ts):
+                ping = decode.sonar(msg, mtype, convention=self.options.sonar_convention, max_range=self.options.sonar_max_range)
+            yield ping
 
     def tf_tree(self) -> TfTree:
         tree = TfTree()

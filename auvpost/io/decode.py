@@ -200,10 +200,14 @@ def _strongest_returns(msg: object, convention: SonarConvention) -> tuple[np.nda
     bins = np.asarray(msg.ranges, float)
     dt = np.dtype((">" if img.is_bigendian else "<") + _SONAR_DTYPES.get(int(img.dtype), "u1"))
     data = np.frombuffer(np.asarray(img.data, np.uint8).tobytes(), dtype=dt)
+    if not len(bins) or beams < 1:
+        raise ValueError(f"a sonar image with {len(bins)} range bins and {beams} beams")
+    if data.size < beams * len(bins):
+        raise ValueError(f"a sonar image of {beams} beams × {len(bins)} bins holds only {data.size} samples")
     data = data[: beams * len(bins)].reshape(len(bins), beams).astype(float)
     best = np.argmax(data, axis=0)
-    ranges = bins[best] if len(bins) else np.full(beams, np.nan)
-    inten = data[best, np.arange(beams)] if len(bins) else np.zeros(beams)
+    ranges = bins[best]
+    inten = data[best, np.arange(beams)]
     ranges = np.where(inten > 0, ranges, np.nan)
     vecs = np.array([[v.x, v.y, v.z] for v in msg.beam_directions], float).reshape(-1, 3)
     dirs, _ = _unit(vecs)

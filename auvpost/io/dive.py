@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from auvpost.io.bag import find_log
+from auvpost.io.truth import check_truth_folder
 
 
 @dataclass(frozen=True)
@@ -26,4 +27,4 @@ class DiveInput:
                 objects = folder / "objects.yaml"
             if truth is None and (folder / "truth").is_dir():
                 truth = folder / "truth"
-        return cls(log=log, folder=folder, objects=objects, truth=truth)
+        return cls(log=log, folder=folder, objects=objects, truth=None if truth is None else check_truth_folder(truth))

@@ -8,7 +8,7 @@ from enum import StrEnum
 
 import numpy as np
 
-from auvpost.geometry import slerp
+from auvpost.geometry import quat_to_matrix, slerp, transform_matrix
 from auvpost.io.errors import IngestError
 from auvpost.io.records import NavSample
 
@@ -99,3 +99,27 @@ class NavTrack:
         var = self.covariances[:, 0, 0] + self.covariances[:, 1, 1]
         var = var[np.isfinite(var)]
         return float(np.sqrt(np.median(var) / 2.0)) if var.size else float("nan")
+
+
+@dataclass
+class Cameras:
+    """World poses of the camera at each image (R_world←camera (N, 3, 3), centre (N, 3)) and its intrinsics."""
+
+    rotations: np.ndarray
+    centres: np.ndarray
+    K: np.ndarray
+    width: int
+    height: int
+
+    def world_from_camera(self, i: int) -> np.ndarray:
+        """4 × 4 pose of image i: world ← camera."""
+        return transform_matrix(self.centres[i], self.rotations[i])
+
+
+def camera_poses(track, body_from_camera: np.ndarray, times: np.ndarray, calibration) -> Cameras:
+    """Camera poses from the logged navigation and the mounting transform, at the image times."""
+    pos, quat, ok = track.interpolate(np.asarray(times, float), policy=GapPolicy.SKIP)
+    r_wb = quat_to_matrix(quat[ok])
+    rot = r_wb @ body_from_camera[:3, :3]
+    centre = pos[ok] + r_wb @ body_from_camera[:3, 3]
+    return Cameras(rot, centre, np.asarray(calibration.K, float), int(calibration.width), int(calibration.height))

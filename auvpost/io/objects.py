@@ -47,6 +47,20 @@ def _vector(value: object, n: int, where: str) -> np.ndarray:
     return arr
 
 
+def _number(item: dict, key: str, default: float, where: str, *, positive: bool = True) -> float:
+    value = item.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or (positive and value <= 0):
+        raise IngestError(f"{where}.{key}: expected a {'positive ' if positive else ''}number, got {value!r}",
+                          hint="see docs/objects.md for the object file format")
+    return float(value)
+
+
+def _cp_number(value: object, where: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise IngestError(f"{where}: CP numbers are integers, got {value!r}", hint="see docs/objects.md for the format")
+    return value
+
+
 def load_objects(path: Path) -> list[ObjectModel]:
     """Read and validate an object database; any problem is one IngestError naming the field."""
     path = Path(path)
@@ -70,7 +84,8 @@ def load_objects(path: Path) -> list[ObjectModel]:
         for j, cps in enumerate(item.get("cp_sets") or []):
             if not isinstance(cps, dict) or not isinstance(cps.get("points"), dict) or "id" not in cps:
                 raise IngestError(f"{where}.cp_sets[{j}] needs 'id' and a 'points' mapping")
-            pts = {int(n): _vector(p, 3, f"{where}.cp_sets[{cps['id']}].points[{n}]") for n, p in cps["points"].items()}
+            pts = {_cp_number(n, f"{where}.cp_sets[{cps['id']}].points"): _vector(p, 3, f"{where}.cp_sets[{cps['id']}].points[{n}]")
+                   for n, p in cps["points"].items()}
             if len(pts) < 3:
                 raise IngestError(f"{where}.cp_sets[{cps['id']}] has {len(pts)} points; referencing needs at least 3")
             cp_sets[str(cps["id"])] = pts
@@ -84,8 +99,8 @@ def load_objects(path: Path) -> list[ObjectModel]:
             targets.append(Target(str(t["id"]), _vector(t.get("position"), 3, f"{where}.targets[{t['id']}].position"), cp))
         models.append(ObjectModel(
             id=oid, type=str(item.get("type", "object")), position=_vector(item.get("position"), 3, f"{where}.position"),
-            orientation=q / np.linalg.norm(q), position_sigma=float(item.get("position_sigma", 1.0)),
-            depth_sigma=float(item.get("depth_sigma", 0.5)), yaw_sigma_deg=float(item.get("yaw_sigma_deg", 5.0)),
+            orientation=q / np.linalg.norm(q), position_sigma=_number(item, "position_sigma", 1.0, where),
+            depth_sigma=_number(item, "depth_sigma", 0.5, where), yaw_sigma_deg=_number(item, "yaw_sigma_deg", 5.0, where),
             cp_sets=cp_sets, targets=targets, mesh=item.get("mesh"),
         ))
     return models

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from auvpost.errors import check_options
+
 
 @dataclass
 class MapConfig:
@@ -22,3 +24,8 @@ class MapConfig:
     min_object_area: float = 1.0  # m²: smaller high-information regions are noise
     min_object_height: float = 0.3  # m above the surrounding seabed
     static_pose: list[float] | None = None  # x y z qx qy qz qw of a fixed-mount sonar (tank, tripod); skips nav
+
+    def __post_init__(self) -> None:
+        check_options(self, positive=("resolution", "max_range", "nav_sigma", "nav_sigma_default", "detection_k"),
+                      non_negative=("min_object_area", "min_object_height"),
+                      probability=("p_hit", "p_miss", "clamp_min", "clamp_max", "occupied_threshold", "elevation_threshold"))

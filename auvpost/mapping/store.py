@@ -44,5 +44,5 @@ def load_map(path: Path) -> tuple[VoxelMap, str]:
             vm = VoxelMap.from_blocks(float(z["resolution"]), SensorModel(hit, miss, lo_, hi), z["block_keys"],
                                       np.nan_to_num(lo), known)
             return vm, str(z["frame"])
-    except (OSError, KeyError, ValueError) as err:
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as err:
         raise MappingError(f"cannot read voxel map {path}: {err}", hint="rebuild it with `auvpost map --force`") from None

@@ -24,8 +24,8 @@ from auvpost.photogrammetry.errors import ReconstructionError
 from auvpost.photogrammetry.images import ImageSet, from_dive, from_folder
 from auvpost.photogrammetry.sfm import run_sfm, similarity
 from auvpost.photogrammetry.texture import bake, export
-from auvpost.planning.coverage import camera_poses
-from auvpost.sim.navigation import load_trajectory
+from auvpost.io.nav import camera_poses
+from auvpost.io.truth import load_trajectory, load_true_objects
 
 STEP = "reconstruct"
 EVAL_MARGIN = 0.5  # m around the true objects' boxes: the region the accuracy is measured in
@@ -124,7 +124,7 @@ def _truth_objects_box(truth: Path, margin: float) -> tuple[np.ndarray, np.ndarr
     path = truth / "objects.json"
     if not path.exists():
         return None
-    objs = json.loads(path.read_text())["objects"]
+    objs = load_true_objects(path)
     if not objs:
         return None
     lo = np.min([o["bbox_min"] for o in objs], axis=0) - margin

@@ -15,7 +15,7 @@ from auvpost.io.records import CameraCalibration, Role
 from auvpost.photogrammetry.config import ReconstructConfig
 from auvpost.photogrammetry.correction import correct, sharpness
 from auvpost.photogrammetry.errors import ReconstructionError
-from auvpost.planning.coverage import camera_poses
+from auvpost.io.nav import camera_poses
 from auvpost.progress import progress
 
 IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".tif", ".tiff")

@@ -13,7 +13,7 @@ from pathlib import Path
 import yaml
 
 from auvpost.config import load_config
-from auvpost.errors import AuvpostError
+from auvpost.errors import AuvpostError, save_traceback
 from auvpost.io.dive import DiveInput
 from auvpost.io.workspace import Workspace, write_json, write_text
 from auvpost.pipeline.errors import PipelineError
@@ -58,15 +58,15 @@ def run_dive(pipeline: Pipeline, dive_path: str, out_dir: str, force: bool = Fal
     workers stay quiet, as they have no terminal)."""
     set_quiet(quiet)
     name = dive_name(Path(dive_path))
-    ws = Workspace(Path(out_dir) / name)
-    outcome = DiveOutcome(name, str(ws.root))
+    root = Path(out_dir) / name
     start = pipeline.index_of(from_stage) if from_stage else len(pipeline.stages)
     try:
+        ws = Workspace(root)
         dive = DiveInput.resolve(Path(dive_path))
         base = load_config(dive_dir=dive.folder)
-    except AuvpostError as err:
-        outcome.stages = [StageOutcome(s.tag, "failed", 0.0, err.one_line()) for s in pipeline.stages]
-        return outcome
+    except Exception as err:  # noqa: BLE001 — one bad dive is recorded, the campaign goes on
+        return failed_dive(pipeline, dive_path, out_dir, _describe(err, root))
+    outcome = DiveOutcome(name, str(ws.root))
     with progress(f"{name}: stages", total=len(pipeline.stages)) as advance:
         for k, stage in enumerate(pipeline.stages):
             t0 = time.perf_counter()
@@ -75,12 +75,27 @@ def run_dive(pipeline: Pipeline, dive_path: str, out_dir: str, force: bool = Fal
                 result = STAGES[stage.type].action(dive, ws, cfg, force=force or k >= start)
                 outcome.stages.append(StageOutcome(stage.tag, "skipped" if result.skipped else "done",
                                                    round(time.perf_counter() - t0, 3)))
-            except AuvpostError as err:
-                outcome.stages.append(StageOutcome(stage.tag, "failed", round(time.perf_counter() - t0, 3), err.one_line()))
+            except Exception as err:  # noqa: BLE001 — as above
+                outcome.stages.append(StageOutcome(stage.tag, "failed", round(time.perf_counter() - t0, 3),
+                                                   _describe(err, root)))
                 outcome.stages += [StageOutcome(s.tag, "not run") for s in pipeline.stages[k + 1:]]
                 break
             advance(1)
     return outcome
+
+
+def _describe(err: Exception, workspace: Path) -> str:
+    """A failed stage's one line: auvpost's own error as it is; anything else as a bug, its traceback saved."""
+    if isinstance(err, AuvpostError):
+        return err.one_line()
+    where = save_traceback(err, workspace)
+    return f"internal error: {type(err).__name__}: {err} (a bug; the traceback is in {where})"
+
+
+def failed_dive(pipeline: Pipeline, dive_path: str, out_dir: str, error: str) -> DiveOutcome:
+    """The outcome of a dive that could not run at all (its input, or its worker, failed): every stage failed."""
+    name = dive_name(Path(dive_path))
+    return DiveOutcome(name, str(Path(out_dir) / name), [StageOutcome(s.tag, "failed", 0.0, error) for s in pipeline.stages])
 
 
 def _dask_client(scheduler: str | None, workers: int | None, memory_limit: str):
@@ -95,6 +110,17 @@ def _dask_client(scheduler: str | None, workers: int | None, memory_limit: str):
     cluster = LocalCluster(n_workers=workers or 2, threads_per_worker=1, processes=True, memory_limit=memory_limit,
                            dashboard_address=None)
     return Client(cluster), cluster
+
+
+def _collect(pipeline: Pipeline, args: list[tuple], futures: list) -> list[DiveOutcome]:
+    """Each dive's outcome from its future; a worker that died (killed, out of memory) fails its dive only."""
+    outcomes = []
+    for a, future in zip(args, futures):
+        try:
+            outcomes.append(future.result())
+        except Exception as err:  # noqa: BLE001 — the worker's failure, not the dive's: reported, never lost
+            outcomes.append(failed_dive(pipeline, a[1], a[2], f"its worker failed: {type(err).__name__}: {err}"))
+    return outcomes
 
 
 def run_pipeline(pipeline: Pipeline, dives: list[Path], out: Path, *, engine: Engine = Engine.SERIAL, force: bool = False,
@@ -121,11 +147,11 @@ def run_pipeline(pipeline: Pipeline, dives: list[Path], out: Path, *, engine: En
                 advance(1)
     elif engine is Engine.PROCESS:
         with ProcessPoolExecutor(max_workers=workers or os.cpu_count()) as pool:
-            outcomes = list(pool.map(run_dive, *zip(*args)))
+            outcomes = _collect(pipeline, args, [pool.submit(run_dive, *a) for a in args])
     else:
         client, cluster = _dask_client(scheduler, workers, memory_limit)
-        try:
-            outcomes = client.gather([client.submit(run_dive, *a, pure=False) for a in args])
+        try:  # a dive whose worker dies is retried once on another, then reported
+            outcomes = _collect(pipeline, args, [client.submit(run_dive, *a, pure=False, retries=1) for a in args])
         finally:
             client.close()
             if cluster is not None:

@@ -15,7 +15,7 @@ from auvpost.io.dive import DiveInput
 from auvpost.io.info import log_info
 from auvpost.io.nav import GapPolicy
 from auvpost.io.workspace import StepResult, Workspace, write_json, write_text
-from auvpost.sim.navigation import load_trajectory
+from auvpost.io.truth import load_trajectory
 
 
 def _write_track(path: Path, times: np.ndarray, positions: np.ndarray, quats: np.ndarray) -> None:

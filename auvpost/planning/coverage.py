@@ -11,9 +11,8 @@ import numpy as np
 import open3d as o3d
 from scipy import ndimage
 
-from auvpost.geometry import quat_to_matrix, transform_matrix
 from auvpost.io import decode
-from auvpost.io.nav import GapPolicy
+from auvpost.io.nav import Cameras, camera_poses
 from auvpost.io.records import Role
 from auvpost.mapping.voxels import VoxelMap, logodds
 from auvpost.planning.config import PlanConfig
@@ -24,21 +23,6 @@ SURFACE_P = 0.5  # occupied
 CONFIRMED_P = 0.9  # several sonar returns
 SELF_OCCLUSION = 2.0  # voxels next to a surface point along its ray that do not count as occluders
 MIN_GAP_POINTS = 10
-
-
-@dataclass
-class Cameras:
-    """World poses of the camera at each image (R_world←camera (N, 3, 3), centre (N, 3)) and its intrinsics."""
-
-    rotations: np.ndarray
-    centres: np.ndarray
-    K: np.ndarray
-    width: int
-    height: int
-
-    def world_from_camera(self, i: int) -> np.ndarray:
-        """4 × 4 pose of image i: world ← camera."""
-        return transform_matrix(self.centres[i], self.rotations[i])
 
 
 @dataclass
@@ -87,15 +71,6 @@ def dive_cameras(log) -> Cameras:
     body_from_camera = log.tf_tree().lookup(log.options.body_frame, left.frame_id)
     times = np.array([decode.stamp(m) for _, _, _, m in log.messages([log.topic_for(Role.STEREO_LEFT)])])
     return camera_poses(log.nav_track(), body_from_camera, times, left)
-
-
-def camera_poses(track, body_from_camera: np.ndarray, times: np.ndarray, calibration) -> Cameras:
-    """Camera poses from the logged navigation and the mounting transform, at the image times."""
-    pos, quat, ok = track.interpolate(np.asarray(times, float), policy=GapPolicy.SKIP)
-    r_wb = quat_to_matrix(quat[ok])
-    rot = r_wb @ body_from_camera[:3, :3]
-    centre = pos[ok] + r_wb @ body_from_camera[:3, 3]
-    return Cameras(rot, centre, np.asarray(calibration.K, float), int(calibration.width), int(calibration.height))
 
 
 @dataclass

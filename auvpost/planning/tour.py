@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from auvpost.io.objects import ObjectModel
+from auvpost.planning.errors import PlanningError
 
 EXACT_LIMIT = 11  # visits; Held–Karp is O(n² 2ⁿ)
 TRANSITION = 1e7  # cost of one transition in metres: larger than any tour, so transitions come first
@@ -33,6 +34,9 @@ def visits_of(objects: list[ObjectModel]) -> list[Visit]:
         for t in obj.targets:
             by_set.setdefault(t.cp_set, []).append(t)
         if not by_set:
+            if not obj.cp_sets:
+                raise PlanningError(f"object '{obj.id}' has neither CP sets nor targets: the tour has nothing to visit there",
+                                    hint="give it a cp_sets entry in objects.yaml, or leave it out (docs/objects.md)")
             nearest = min(obj.cp_sets, key=lambda k: float(np.linalg.norm(np.mean(list(obj.cp_sets[k].values()), axis=0))))
             by_set[nearest] = []
         for set_id, targets in sorted(by_set.items()):

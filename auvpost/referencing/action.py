@@ -23,13 +23,13 @@ from auvpost.io.dive import DiveInput
 from auvpost.io.objects import ObjectModel, load_objects
 from auvpost.io.records import Role
 from auvpost.io.workspace import StepResult, Workspace, write_json, write_text
-from auvpost.planning.coverage import camera_poses
+from auvpost.io.nav import camera_poses
 from auvpost.progress import progress
 from auvpost.referencing.config import Method, ReferenceConfig
 from auvpost.referencing.errors import ReferencingError
 from auvpost.referencing.identify import identify_clique, identify_exhaustive
 from auvpost.referencing.pose import Pose, fit_rigid, skew
-from auvpost.sim.navigation import load_trajectory
+from auvpost.io.truth import load_trajectory, load_true_objects
 from auvpost.vision.stereo import Rectifier, StereoCloud, stereo_cloud
 
 STEP = "reference"
@@ -291,7 +291,7 @@ class Truth:
     def load(cls, folder: Path) -> Truth:
         import open3d as o3d
 
-        objs = json.loads((folder / "objects.json").read_text())["objects"]
+        objs = load_true_objects(folder / "objects.json")
         poses = {o["id"]: transform_matrix(np.array(o["position"]), np.array(o["orientation"])) for o in objs}
         scene = None
         if (folder / "scene.ply").exists():

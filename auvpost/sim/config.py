@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import StrEnum
 
+from auvpost.errors import check_options
 from auvpost.io.writer import LogFormat
 
 
@@ -33,6 +34,10 @@ class MbesConfig:
     message: SonarMessage = SonarMessage.DETECTIONS
     mount_xyz: list[float] = field(default_factory=lambda: [0.6, 0.0, -0.35])  # in base_link
 
+    def __post_init__(self) -> None:
+        check_options(self, positive=("beams", "swath_deg", "rate", "max_range"),
+                      non_negative=("range_noise", "range_noise_rel", "dropout", "flagged"))
+
 
 @dataclass
 class CameraConfig:
@@ -52,6 +57,10 @@ class CameraConfig:
     backscatter: list[float] = field(default_factory=lambda: [70.0, 60.0, 20.0])  # B∞ per channel B, G, R
     strobe_power: float = 2.2
 
+    def __post_init__(self) -> None:
+        check_options(self, positive=("width", "height", "hfov_deg", "baseline", "rate", "supersample"),
+                      non_negative=("noise", "jpeg_quality", "strobe_power"))
+
 
 @dataclass
 class NavConfig:
@@ -65,6 +74,11 @@ class NavConfig:
     usbl_interval: float = 5.0  # s between acoustic fixes
     usbl_noise: float = 0.25  # m σ per horizontal axis (a mid-range USBL at 40–60 m slant range)
     imu_rate: float = 20.0
+
+    def __post_init__(self) -> None:
+        check_options(self, positive=("rate", "depth_rate", "usbl_interval", "imu_rate"),
+                      non_negative=("dvl_noise", "dvl_bias", "heading_noise_deg", "heading_drift_deg", "depth_noise",
+                                    "usbl_noise"))
 
 
 @dataclass
@@ -85,3 +99,7 @@ class SimConfig:
     mbes: MbesConfig = field(default_factory=MbesConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
     nav: NavConfig = field(default_factory=NavConfig)
+
+    def __post_init__(self) -> None:
+        check_options(self, positive=("duration", "speed", "turn_radius", "survey_altitude", "photo_altitude"),
+                      non_negative=("object_position_sigma", "object_depth_sigma", "object_yaw_sigma_deg"))

@@ -41,12 +41,6 @@ def truth_track(traj: Trajectory) -> NavTrack:
     return NavTrack(traj.times, traj.positions, traj.orientations, np.full((len(traj.times), 6, 6), np.nan), max_gap=1.0)
 
 
-def load_trajectory(path) -> NavTrack:
-    """A truth/trajectory.csv (t, x, y, z, qx, qy, qz, qw) as an interpolable track."""
-    rows = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    return NavTrack(rows[:, 0], rows[:, 1:4], rows[:, 4:8], np.full((len(rows), 6, 6), np.nan), max_gap=0.5)
-
-
 def _rpy(quat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     m = quat_to_matrix(quat)
     yaw = np.arctan2(m[:, 1, 0], m[:, 0, 0])

@@ -142,8 +142,8 @@ def test_navigation_gap(tmp_path):
 
 
 def test_not_a_log(tmp_path):
-    for args in (["info", tmp_path / "missing.mcap"], ["info", tmp_path]):
-        assert_clean_error(run_cli(*args), "")
+    assert_clean_error(run_cli("info", tmp_path / "missing.mcap"), "missing.mcap does not exist")
+    assert_clean_error(run_cli("info", tmp_path), f"no dive log found in folder {tmp_path}")
     bad = tmp_path / "objects.yaml"
     bad.write_text("objects: [ {id: a, position: [1, 2]} ]")
     log = write_survey_log(tmp_path / "ok.mcap")

@@ -61,8 +61,11 @@ def test_rerun_skips_and_force_redoes(survey_dives, tmp_path):
     first = run_cli("map", dive, "--out", tmp_path, "--resolution", "0.25")
     assert first.exit_code == 0 and "skipped" not in first.stdout
     again = run_cli("map", dive, "--out", tmp_path, "--resolution", "0.25")
-    assert "skipped" in again.stdout
+    assert again.exit_code == 0 and "skipped" in again.stdout
+    marker = (tmp_path / "map" / ".done.json").read_text()
     forced = run_cli("map", dive, "--out", tmp_path, "--resolution", "0.25", "--force")
+    assert forced.exit_code == 0, forced.stderr
     assert "skipped" not in forced.stdout
+    assert (tmp_path / "map" / ".done.json").read_text() != marker  # rebuilt: a new finish time
     before = (tmp_path / "map" / "detections.json").read_text()
     assert json.loads(before)["detections"]  # still finds the object at 0.25 m

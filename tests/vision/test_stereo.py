@@ -10,7 +10,7 @@ import numpy as np
 
 from auvpost.geometry import quat_to_matrix
 from auvpost.io.bag import DiveLog
-from auvpost.sim.navigation import load_trajectory
+from auvpost.io.truth import load_trajectory
 from auvpost.vision.stereo import Rectifier, StereoSettings, stereo_cloud, triangulate
 
 SAMPLE = Path(__file__).resolve().parents[2] / "sample_data" / "manifold"
