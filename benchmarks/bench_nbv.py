@@ -21,7 +21,7 @@ from auvpost.config import overlay  # noqa: E402
 from auvpost.mapping.store import load_map  # noqa: E402
 from auvpost.planning.config import PlanConfig  # noqa: E402
 from auvpost.sim.config import SceneKind, SimConfig  # noqa: E402
-from auvpost.sim.scanner import simulate_scan  # noqa: E402
+from tests.planning.closed_loop import simulate_scan  # noqa: E402
 from auvpost.sim.scene import build_scene  # noqa: E402
 from common import REPO, ensure_dive  # noqa: E402
 

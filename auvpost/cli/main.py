@@ -391,36 +391,28 @@ def plan_survey(
     _print_plan(result)
 
 
-@plan_app.command("photo")
-@guarded
-def plan_photo(
-    ws: Annotated[Path, typer.Argument(metavar="WS", help="Workspace with a map.")],
-    object_id: ObjectOpt,
-    gap: GapOpt = None,
-    force: ForceOpt = False,
-    config: ConfigOpt = None,
-) -> None:
-    """Information-biased RRT photo passes over an object, compared with a lawnmower."""
-    from auvpost.io.workspace import Workspace
-    from auvpost.planning.action import run_photo
+def _object_plan(name: str, action: str, summary: str) -> None:
+    """Register `plan NAME WS --object ID [--gap GAP]`, which runs auvpost.planning.action.<action>."""
+    def command(
+        ws: Annotated[Path, typer.Argument(metavar="WS", help="Workspace with a map.")],
+        object_id: ObjectOpt,
+        gap: GapOpt = None,
+        force: ForceOpt = False,
+        config: ConfigOpt = None,
+    ) -> None:
+        from auvpost.io.workspace import Workspace
+        from auvpost.planning import action as planning
 
-    _print_plan(run_photo(Workspace(ws), _plan_config(config), object_id=object_id, gap=gap, force=force))
+        run_plan = getattr(planning, action)
+        _print_plan(run_plan(Workspace(ws), _plan_config(config), object_id=object_id, gap=gap, force=force))
+
+    command.__doc__ = summary
+    command.__name__ = f"plan_{name}"
+    plan_app.command(name)(guarded(command))
 
 
-@plan_app.command("scan")
-@guarded
-def plan_scan(
-    ws: Annotated[Path, typer.Argument(metavar="WS", help="Workspace with a map.")],
-    object_id: ObjectOpt,
-    gap: GapOpt = None,
-    force: ForceOpt = False,
-    config: ConfigOpt = None,
-) -> None:
-    """Next-best-view scanning of a tall object (or of one coverage gap) on the voxel map."""
-    from auvpost.io.workspace import Workspace
-    from auvpost.planning.action import run_scan
-
-    _print_plan(run_scan(Workspace(ws), _plan_config(config), object_id=object_id, gap=gap, force=force))
+_object_plan("photo", "run_photo", "Information-biased RRT photo passes over an object, compared with a lawnmower.")
+_object_plan("scan", "run_scan", "Next-best-view scanning of a tall object (or of one coverage gap) on the voxel map.")
 
 
 @plan_app.command("tour")

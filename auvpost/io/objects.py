@@ -40,7 +40,10 @@ class ObjectModel:
 
 
 def _vector(value: object, n: int, where: str) -> np.ndarray:
-    arr = np.asarray(value, dtype=float) if isinstance(value, (list, tuple)) else None
+    try:
+        arr = np.asarray(value, dtype=float) if isinstance(value, (list, tuple)) else None
+    except (TypeError, ValueError):
+        arr = None
     if arr is None or arr.shape != (n,) or not np.all(np.isfinite(arr)):
         raise IngestError(f"{where}: expected a list of {n} finite numbers, got {value!r}",
                           hint="see docs/objects.md for the object file format")

@@ -114,7 +114,7 @@ def from_dive(log, root: Path, config: ReconstructConfig, *, region: tuple[np.nd
                     poses_arr, body_from_left, total, dropped)
 
 
-def _calibration(path: Path) -> tuple[CameraCalibration, np.ndarray | None]:
+def load_calibration(path: Path) -> tuple[CameraCalibration, np.ndarray | None]:
     """calibration.yaml: width, height, K (9 numbers), D (optional), right_from_left (16 numbers) or baseline (m)."""
     data = read_yaml(path, what="calibration", error=ReconstructionError, hint="see docs/reconstruct.md")
     try:
@@ -133,6 +133,24 @@ def _calibration(path: Path) -> tuple[CameraCalibration, np.ndarray | None]:
     return cal, rfl
 
 
+def load_poses(path: Path) -> dict[str, list[float]]:
+    """poses.csv: name, x, y, z (camera centre priors in a world frame, m) → {image name: [x, y, z]}."""
+    priors = {}
+    try:
+        with Path(path).open(newline="") as fh:
+            for row in csv.DictReader(fh):
+                try:
+                    xyz = [float(row["x"]), float(row["y"]), float(row["z"])]
+                    if row["name"] is None or not np.all(np.isfinite(xyz)):
+                        raise ValueError("a missing name or a non-finite coordinate")
+                except (KeyError, TypeError, ValueError) as err:
+                    raise ReconstructionError(f"{path}: bad row {row} ({err})", hint="columns: name, x, y, z") from None
+                priors[row["name"]] = xyz
+    except (OSError, UnicodeDecodeError, csv.Error) as err:
+        raise ReconstructionError(f"cannot read {path}: {err}", hint="a CSV file with columns name, x, y, z") from None
+    return priors
+
+
 def from_folder(folder: Path, root: Path, config: ReconstructConfig) -> ImageSet:
     """A folder of images: left/ and right/ with the same names (stereo), or images directly in it (mono); an
     optional calibration.yaml and poses.csv (name, x, y, z: camera centre priors in a world frame, m)."""
@@ -143,16 +161,8 @@ def from_folder(folder: Path, root: Path, config: ReconstructConfig) -> ImageSet
         files = [p for p in files if (folder / "right" / p.name).exists()]
     if len(files) < 3:
         raise ReconstructionError(f"{folder} holds {len(files)} usable images", hint="give at least 3 images (jpg, png, tif)")
-    cal, rfl = _calibration(folder / "calibration.yaml") if (folder / "calibration.yaml").exists() else (None, None)
-    priors_by_name = {}
-    if (folder / "poses.csv").exists():
-        with (folder / "poses.csv").open() as fh:
-            for row in csv.DictReader(fh):
-                try:
-                    priors_by_name[row["name"]] = [float(row["x"]), float(row["y"]), float(row["z"])]
-                except (KeyError, ValueError) as err:
-                    raise ReconstructionError(f"{folder / 'poses.csv'}: bad row {row} ({err})",
-                                              hint="columns: name, x, y, z") from None
+    cal, rfl = load_calibration(folder / "calibration.yaml") if (folder / "calibration.yaml").exists() else (None, None)
+    priors_by_name = load_poses(folder / "poses.csv") if (folder / "poses.csv").exists() else {}
     names, measures = [], []
     for p in files:
         imgs = {"left": cv2.imread(str(p))}

@@ -81,7 +81,7 @@ def load_pipeline(path: Path, *, sets: list[str] = ()) -> Pipeline:
         unknown_keys = set(item) - {"type", "tag", "options", "inputs"}
         if unknown_keys:
             problems.append(f"{where}: unknown key(s) {', '.join(sorted(unknown_keys))} (allowed: type, tag, options, inputs)")
-        if item["type"] not in STAGES:
+        if not isinstance(item["type"], str) or item["type"] not in STAGES:
             problems.append(f"{where}: unknown type '{item['type']}' (known: {', '.join(STAGES)})")
             continue
         options = item.get("options") or {}

@@ -12,15 +12,27 @@ from scipy.spatial import cKDTree
 from shapely import contains_xy
 from shapely.geometry import Polygon
 
+from auvpost.config import overlay
+from auvpost.errors import ConfigError, read_yaml
 from auvpost.io.workspace import Workspace
+from auvpost.mapping.config import MapConfig
 from auvpost.mapping.errors import MappingError
 from auvpost.mapping.store import load_map
 from auvpost.mapping.terrain import Grid, elevation_map
 from auvpost.mapping.voxels import VoxelMap, logodds
 from auvpost.planning.errors import PlanningError
 
-OCCUPIED_P = 0.5  # P above which a voxel is an obstacle
-GROUND_P = 0.4  # τ of the elevation map (ALGORITHMS.md §2)
+def workspace_map_config(workspace: Workspace) -> MapConfig:
+    """The map section the workspace's map was made with (WS/map/config.yaml): its occupancy and elevation
+    thresholds are what the planners must read the map with."""
+    path = workspace.step_dir("map") / "config.yaml"
+    if not path.exists():
+        return MapConfig()
+    data = read_yaml(path, what="map configuration", error=PlanningError, hint="rebuild the map with `auvpost map --force`")
+    try:
+        return overlay(MapConfig(), (data or {}).get("map", {}), str(path))
+    except (ConfigError, AttributeError) as err:
+        raise PlanningError(f"map configuration {path} is invalid: {err}", hint="rebuild the map with `auvpost map --force`") from None
 
 
 def workspace_map(workspace: Workspace) -> tuple[VoxelMap, str]:
@@ -45,15 +57,18 @@ class Environment:
     _tree: cKDTree | None = None
 
     @classmethod
-    def from_map(cls, vm: VoxelMap, frame: str, forbidden: list[Polygon] | None = None) -> Environment:
+    def from_map(cls, vm: VoxelMap, frame: str, forbidden: list[Polygon] | None = None, *,
+                 thresholds: MapConfig | None = None) -> Environment:
+        """Obstacles above the map's occupied threshold, the ground at its elevation threshold τ (ALGORITHMS.md §2)."""
+        thresholds = thresholds or MapConfig()
         ijk, lo = vm.known_voxels()
-        occ = vm.centers(ijk[lo > logodds(OCCUPIED_P)])
-        ground = elevation_map(ijk, lo, vm.resolution, GROUND_P) if len(ijk) else None
+        occ = vm.centers(ijk[lo > logodds(thresholds.occupied_threshold)])
+        ground = elevation_map(ijk, lo, vm.resolution, thresholds.elevation_threshold) if len(ijk) else None
         return cls(frame, vm.resolution, occ, ground, list(forbidden or []), vm)
 
     @classmethod
     def from_workspace(cls, workspace: Workspace, forbidden: list[Polygon] | None = None) -> Environment:
-        return cls.from_map(*workspace_map(workspace), forbidden)
+        return cls.from_map(*workspace_map(workspace), forbidden, thresholds=workspace_map_config(workspace))
 
     @classmethod
     def empty(cls, forbidden: list[Polygon] | None = None) -> Environment:

@@ -120,5 +120,8 @@ def load_mission(path: Path) -> Mission:
                 view_direction=item.get("view_direction")))
         except (KeyError, TypeError, ValueError) as err:
             raise PlanningError(f"{path}: elements[{i}] is invalid ({err})", hint=hint) from None
+    speed = data.get("speed", 1.0)
+    if isinstance(speed, bool) or not isinstance(speed, (int, float)) or not 0 < speed < float("inf"):
+        raise PlanningError(f"{path}: speed must be a positive number of m/s, got {speed!r}", hint=hint)
     return Mission(kind=str(data.get("kind", "")), frame=str(data.get("frame", "map")), elements=elements,
-                   speed=float(data.get("speed", 1.0)))
+                   speed=float(speed))

@@ -13,7 +13,7 @@ from auvpost.planning.environment import Environment
 from auvpost.planning.check import check_mission
 from auvpost.planning.scan import scan_mission
 from auvpost.sim.config import SceneKind
-from auvpost.sim.scanner import simulate_scan
+from tests.planning.closed_loop import simulate_scan
 from auvpost.sim.scene import build_scene
 from tests.conftest import sim_config
 
