@@ -64,3 +64,8 @@ def project_to_camera(points: np.ndarray, world_from_cam: np.ndarray, K: np.ndar
     z = local[:, 2]
     safe = np.where(z > 1e-9, z, 1e-9)
     return v, np.linalg.norm(v, axis=1), z, K[0, 0] * local[:, 0] / safe + K[0, 2], K[1, 1] * local[:, 1] / safe + K[1, 2]
+
+
+def apply_transform(m: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Points (N, 3) through the 4 × 4 transform m."""
+    return p @ m[:3, :3].T + m[:3, 3]

@@ -1,0 +1,44 @@
+"""Where an object is believed to be before a frame's stereo is looked at: the database prior (objects.yaml's
+pose and σ with the navigation's) and the tracking prior (a nearby referenced frame's pose)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from auvpost.io.objects import ObjectModel
+from auvpost.referencing.config import ReferenceConfig
+from auvpost.referencing.sets import CpSet
+
+MIN_CLOUD_PRIOR_SIGMA = 0.05  # m: the a-priori gate never gets tighter than this
+
+
+@dataclass(frozen=True)
+class Prior:
+    """Where an object is believed to be before a frame's stereo is looked at: world ← object, the k-σ gate of each
+    of a set's CPs (m), the 1-σ of the object's heading (rad) and how many CPs a frame must identify under it.
+    `database`: objects.yaml's pose and σ with the navigation's; `tracking`: the pose a nearby referenced frame
+    gave, carried over by the navigation's short-term (relative) accuracy."""
+
+    world_from_object: np.ndarray
+    sigma: float  # m, 1-σ of the position part
+    rotation_sigma: float  # rad
+    min_points: int
+    source: str
+
+    def gate(self, s: CpSet, k: float) -> np.ndarray:
+        lever = np.linalg.norm(s.points, axis=1)
+        return np.maximum(k * np.sqrt(self.sigma ** 2 + (self.rotation_sigma * lever) ** 2), MIN_CLOUD_PRIOR_SIGMA)
+
+
+def database_prior(obj: ObjectModel, world_from_object: np.ndarray, nav_sigma: float, cfg: ReferenceConfig) -> Prior:
+    sigma = np.sqrt(2 * obj.position_sigma ** 2 + obj.depth_sigma ** 2 + 3 * nav_sigma ** 2)
+    return Prior(world_from_object, float(sigma), float(np.deg2rad(np.hypot(obj.yaw_sigma_deg, cfg.nav_heading_sigma_deg))),
+                 cfg.min_points, "database")
+
+
+def tracking_prior(world_from_object: np.ndarray, dt: float, cfg: ReferenceConfig) -> Prior:
+    sigma = cfg.tracking_sigma + cfg.tracking_drift * abs(dt)
+    return Prior(world_from_object, sigma, float(np.deg2rad(cfg.tracking_heading_sigma_deg)), cfg.tracking_min_points,
+                 "tracking")

@@ -1,0 +1,53 @@
+"""The second pass over a dive: referenced frames that disagree with their neighbours are dropped, and the
+frames left unreferenced near a referenced one are retried under the tracking prior."""
+
+from __future__ import annotations
+
+
+import numpy as np
+
+from auvpost.referencing.config import ReferenceConfig
+from auvpost.referencing.frame import FrameResult
+from auvpost.referencing.priors import Prior, tracking_prior
+from auvpost.referencing.sets import CpSet
+
+def tracking_priors(results: dict[float, FrameResult], objects: dict[str, CpSet], rc: ReferenceConfig
+                     ) -> dict[float, dict[str, Prior]]:
+    """For each unreferenced frame, the tracking prior of every object referenced within the tracking window (from
+    the nearest such frame in time)."""
+    anchors = {oid: [(r.t, r.world_from_object) for r in results.values() if r.pose is not None
+                     and r.set_key.split("/")[0] == oid] for oid in objects}
+    retry = {}
+    for t, r in results.items():
+        if r.pose is not None:
+            continue
+        priors = {}
+        for oid, refs in anchors.items():
+            near = min(refs, key=lambda a: abs(a[0] - t), default=None)
+            if near is not None and abs(near[0] - t) <= rc.tracking_window:
+                priors[oid] = tracking_prior(near[1], t - near[0], rc)
+        if priors:
+            retry[t] = priors
+    return retry
+
+
+def reject_inconsistent(results: dict[float, FrameResult], rc: ReferenceConfig) -> None:
+    """A referenced frame whose camera position in the object frame disagrees with where the other referenced
+    frames within the tracking window (at least two) put it — their implied object poses applied to this frame's
+    navigation, median — by more than prior_k σ (its own σ and the tracking prior's) identified clutter: it is
+    unreferenced, to be retried under the tracking prior."""
+    done = [r for r in results.values() if r.pose is not None]
+    implied = {id(r): np.linalg.inv(r.world_from_object) for r in done}
+    bad = []
+    for r in done:
+        others = [implied[id(o)] for o in done if o is not r and o.set_key.split("/")[0] == r.set_key.split("/")[0]
+                  and abs(o.t - r.t) <= rc.tracking_window]
+        if len(others) < 2:
+            continue
+        expected = np.median([(m @ r.world_from_rect)[:3, 3] for m in others], axis=0)
+        sigma = np.hypot(r.position_sigma, rc.tracking_sigma + rc.tracking_drift * rc.tracking_window)
+        if np.linalg.norm(r.pose.t - expected) > rc.prior_k * sigma:
+            bad.append(r)
+    for r in bad:
+        r.pose, r.object_from_body, r.identified = None, None, {}
+        r.reason = "its pose disagrees with the neighbouring referenced frames"
