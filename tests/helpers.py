@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +22,24 @@ from auvpost.io.truth import load_trajectory
 def run_cli(*args: str):
     """Invoke auvpost in-process; returns the click Result (exit_code, stdout, stderr)."""
     return CliRunner().invoke(app, [str(a) for a in args])
+
+
+TIMING_KEYS = {"seconds", "seconds_integration", "rays_per_second", "peak_memory_mb"}
+
+
+def workspace_outputs(ws: Path) -> dict[str, object]:
+    """Every output file of a workspace, timing fields, markers and the error log left out (they differ from run
+    to run): what two runs on the same inputs must agree on."""
+    out = {}
+    for p in sorted(ws.rglob("*")):
+        if not p.is_file() or p.name in (".done.json", "error.log"):
+            continue
+        rel = str(p.relative_to(ws))
+        if p.name in ("summary.json",):
+            out[rel] = {k: v for k, v in json.loads(p.read_text()).items() if k not in TIMING_KEYS}
+        else:
+            out[rel] = p.read_bytes()
+    return out
 
 
 def assert_clean_error(result, needle: str) -> None:

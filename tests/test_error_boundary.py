@@ -132,3 +132,21 @@ def test_a_campaign_records_a_failed_dive_and_goes_on(tmp_path, monkeypatch):
     assert (out / "buggy" / "error.log").exists()
     assert all(s == "failed" for s, _ in status["blocked"].values()) and "is a file" in status["blocked"]["map"][1]
     assert "Traceback" not in result.stderr + result.stdout
+
+
+def test_a_dead_worker_fails_its_dive_only(tmp_path):
+    """A process or Dask worker that dies (killed, out of memory) takes its dive with it, reported, not lost."""
+    from concurrent.futures import Future
+    from concurrent.futures.process import BrokenProcessPool
+
+    from auvpost.pipeline.runner import DiveOutcome, _collect
+    from auvpost.pipeline.spec import load_pipeline
+
+    pipeline = load_pipeline(REPO / "pipelines" / "survey.yaml")
+    finished, died = Future(), Future()
+    finished.set_result(DiveOutcome("a", str(tmp_path / "a")))
+    died.set_exception(BrokenProcessPool("a child process terminated abruptly"))
+    args = [(pipeline, str(tmp_path / d), str(tmp_path), False, None) for d in ("a", "b")]
+    outcomes = _collect(pipeline, args, [finished, died])
+    assert [o.dive for o in outcomes] == ["a", "b"] and not outcomes[0].failed
+    assert outcomes[1].failed and all("its worker failed: BrokenProcessPool" in s.error for s in outcomes[1].stages)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import hashlib
 import json
 import os
@@ -80,6 +81,23 @@ def write_json(path: Path, obj: object) -> None:
     write_text(path, dumps(obj))
 
 
+_DISK_ERRNOS = {errno.ENOSPC: "no space left on the device", errno.EDQUOT: "the disk quota is exceeded",
+                errno.EROFS: "the file system is read-only"}
+
+
+@contextlib.contextmanager
+def _disk_errors(stage: Path) -> Iterator[None]:
+    """A full, over-quota or read-only disk while a step writes: one IngestError naming the path (the step's
+    staging folder is removed; earlier steps' outputs stay as they were)."""
+    try:
+        yield
+    except OSError as err:
+        if err.errno not in _DISK_ERRNOS:
+            raise
+        raise IngestError(f"cannot write {err.filename or stage}: {_DISK_ERRNOS[err.errno]}",
+                          hint="free space there or give --out on another disk; finished steps are kept") from None
+
+
 @dataclass(frozen=True)
 class StepResult:
     """What a step run did: ran or skipped, where its outputs are, and its wall time."""
@@ -141,14 +159,16 @@ class Workspace:
         stage.mkdir()
         t0 = time.perf_counter()
         try:
-            build(stage)
+            with _disk_errors(stage):
+                build(stage)
             seconds = time.perf_counter() - t0
-            (stage / "config.yaml").write_text(yaml.safe_dump(json.loads(dumps(config)), sort_keys=True))
-            (stage / MARKER).write_text(dumps({
-                "step": step, "auvpost_version": __version__, "config_hash": self.config_hash(config),
-                "inputs": prints,
-                "finished_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "seconds": seconds,
-            }))
+            with _disk_errors(stage):
+                (stage / "config.yaml").write_text(yaml.safe_dump(json.loads(dumps(config)), sort_keys=True))
+                (stage / MARKER).write_text(dumps({
+                    "step": step, "auvpost_version": __version__, "config_hash": self.config_hash(config),
+                    "inputs": prints,
+                    "finished_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "seconds": seconds,
+                }))
             old = final.parent / f".{final.name}.old"
             if old.exists():
                 shutil.rmtree(old)

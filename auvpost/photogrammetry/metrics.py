@@ -46,7 +46,12 @@ def refine_registration(model_pts: np.ndarray, truth_pts: np.ndarray, max_distan
 
 
 def evaluate(model: o3d.geometry.TriangleMesh, truth: o3d.geometry.TriangleMesh, truth_pts: np.ndarray) -> dict:
-    """Distances both ways: the model's surface samples to the true surface, the visible truth samples to the model."""
+    """Distances both ways: the model's surface samples to the true surface, the visible truth samples to the model.
+    A model with no surface where it is evaluated scores 0 (nothing right, nothing covered)."""
+    if len(model.triangles) == 0:
+        zero = {f"{tau:g}": 0.0 for tau in TAUS}
+        return {"accuracy_median_m": None, "completeness_median_m": None, "precision": dict(zero), "recall": dict(zero),
+                "fscore": dict(zero)}
     mp = sample(model, _count(model))
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(truth))

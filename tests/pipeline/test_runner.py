@@ -8,28 +8,12 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 
 from tests.conftest import REPO, SAMPLE
-from tests.helpers import assert_clean_error, run_cli
+from tests.helpers import assert_clean_error, run_cli, workspace_outputs as outputs
 
-TIMING_KEYS = {"seconds", "seconds_integration", "rays_per_second", "peak_memory_mb"}
-
-
-def outputs(ws: Path) -> dict[str, object]:
-    """Every output file of a workspace, timing fields and markers left out (they differ from run to run)."""
-    out = {}
-    for p in sorted(ws.rglob("*")):
-        if not p.is_file() or p.name == ".done.json":
-            continue
-        rel = str(p.relative_to(ws))
-        if p.name in ("summary.json",):
-            out[rel] = {k: v for k, v in json.loads(p.read_text()).items() if k not in TIMING_KEYS}
-        else:
-            out[rel] = p.read_bytes()
-    return out
 
 
 def test_validation_reports_every_problem(tmp_path):
@@ -74,9 +58,9 @@ def test_sample_pipeline_skips_forces_and_restarts_from_a_stage(tmp_path):
     assert "Navigation audit" in (ws / "report" / "report.html").read_text()
     detections = json.loads((tmp_path / "manifold" / "map" / "detections.json").read_text())["detections"]
     assert [d["matched_object"] for d in detections] == ["manifold_1"]
-    run_cli("run", pipe, SAMPLE, "--out", tmp_path)
+    assert run_cli("run", pipe, SAMPLE, "--out", tmp_path).exit_code == 0
     assert [s["status"] for s in json.loads((tmp_path / "run_summary.json").read_text())["dives"][0]["stages"]] == ["skipped"] * 6
-    run_cli("run", pipe, SAMPLE, "--out", tmp_path, "--from", "map")
+    assert run_cli("run", pipe, SAMPLE, "--out", tmp_path, "--from", "map").exit_code == 0
     assert [s["status"] for s in json.loads((tmp_path / "run_summary.json").read_text())["dives"][0]["stages"]] == ["skipped"] + ["done"] * 5
     changed = run_cli("run", pipe, SAMPLE, "--out", tmp_path, "--set", "map.resolution=0.25")
     assert changed.exit_code == 0
