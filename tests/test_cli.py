@@ -23,7 +23,7 @@ def test_chain_end_to_end(tmp_path):
     info = run_cli("info", dive, "--json")
     assert info.exit_code == 0 and json.loads(info.stdout)["messages"] > 1000
     table = run_cli("info", dive)
-    assert "navigation" in table.stdout and "sonar" in table.stdout
+    assert table.exit_code == 0 and "navigation" in table.stdout and "sonar" in table.stdout
     result = run_cli("map", dive, "--out", tmp_path / "ws", "--resolution", "0.2")
     assert result.exit_code == 0, result.stderr
     summary = json.loads((tmp_path / "ws" / "map" / "summary.json").read_text())

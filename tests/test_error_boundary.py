@@ -105,7 +105,7 @@ def test_a_bug_is_one_line_exit_70_and_a_saved_traceback(tmp_path, monkeypatch):
     saved = (tmp_path / "ws" / "error.log").read_text()
     assert "Traceback" in saved and "_boom" in saved
     debug = run_cli("--debug", "map", log, "--out", tmp_path / "ws")
-    assert isinstance(debug.exception, ZeroDivisionError)
+    assert debug.exit_code == 1 and isinstance(debug.exception, ZeroDivisionError)  # raised, not turned into 70
 
 
 def test_a_campaign_records_a_failed_dive_and_goes_on(tmp_path, monkeypatch):

@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -37,18 +38,20 @@ def _visible(root: Path) -> list[Path]:
     return sorted(p for p in root.rglob("*") if p.is_file() and not any(part.startswith(".") for part in p.relative_to(root).parts))
 
 
-def _run(command: list[str]) -> float:
+def _run(command: list[str]) -> tuple[float, str]:
+    """(seconds, what it wrote to the terminal's stderr) of a command that must succeed."""
     t0 = time.perf_counter()
     done = subprocess.run(command, env=ENV, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, done.stderr
 
 
-def kill_trials(command: list[str], clean: Path, root: Path, trials: int, seed: int, check_visible, check_rerun) -> int:
+def kill_trials(command: list[str], clean: Path, root: Path, trials: int, seed: int, check_visible, check_rerun
+                ) -> tuple[int, str]:
     """Run command --out clean uninterrupted; then `trials` times: start it on a fresh folder, SIGKILL its process
     group at a random moment of its run, check what is visible, rerun it to the end and compare. Returns how many
-    trials were really killed (a kill after the end counts as a clean run)."""
-    duration = _run(command + ["--out", str(clean)])
+    trials were really killed (a kill after the end counts as a clean run) and the clean run's stderr."""
+    duration, stderr = _run(command + ["--out", str(clean)])
     rng = np.random.default_rng(seed)
     killed = 0
     for k in range(trials):
@@ -65,7 +68,7 @@ def kill_trials(command: list[str], clean: Path, root: Path, trials: int, seed: 
             check_visible(out, clean)
         _run(command + ["--out", str(out)])
         check_rerun(out, clean)
-    return killed
+    return killed, stderr
 
 
 def _same_as_clean(out: Path, clean: Path) -> None:
@@ -97,13 +100,13 @@ def survey_log(tmp_path_factory) -> Path:
 
 def test_killed_map_leaves_nothing_half_written_and_reruns_identically(survey_log, tmp_path):
     killed = kill_trials(_command("map", survey_log, "--resolution", "0.1"), tmp_path / "clean", tmp_path, FAULT_TRIALS,
-                         seed=1, check_visible=_same_as_clean, check_rerun=_rerun_identical)
+                         seed=1, check_visible=_same_as_clean, check_rerun=_rerun_identical)[0]
     assert killed >= 1
 
 
 def test_killed_pipeline_run_resumes_identically(survey_log, tmp_path):
     killed = kill_trials(_command("run", SURVEY, survey_log), tmp_path / "clean", tmp_path, FAULT_TRIALS,
-                         seed=2, check_visible=_same_as_clean, check_rerun=_rerun_identical)
+                         seed=2, check_visible=_same_as_clean, check_rerun=_rerun_identical)[0]
     assert killed >= 1
 
 
@@ -115,24 +118,30 @@ def test_killed_reconstruct_leaves_nothing_half_written(tmp_path):
                                                     "texture_size": 512}}))
     command = _command("reconstruct", SAMPLE, "--start", "150", "--stop", "154", "--config", fast)
 
+    def delivered(ws: Path) -> set[str]:
+        """The step's files but its work/ folder (COLMAP writes as many sparse/N as it finds models)."""
+        return {str(p.relative_to(ws)) for p in _visible(ws) if not str(p.relative_to(ws)).startswith("reconstruct/work/")}
+
     def whole(out: Path, clean: Path) -> None:
         """The step's folder is there with every file of the uninterrupted run, or not there at all."""
-        step = {str(p.relative_to(clean)) for p in _visible(clean / "reconstruct")}
-        visible = {str(p.relative_to(out)) for p in _visible(out)}
-        assert not visible - {f"reconstruct/{n}" for n in step} - {"error.log"}
-        if (out / "reconstruct").exists():
-            assert {str(p.relative_to(out / "reconstruct")) for p in _visible(out / "reconstruct")} == step
+        visible = delivered(out) - {"error.log"}
+        assert visible in (set(), delivered(clean)), visible ^ delivered(clean)
+        if visible:
             json.loads((out / "reconstruct" / "metrics.json").read_text())
 
     def rerun(out: Path, clean: Path) -> None:
-        assert ({p.relative_to(out) for p in _visible(out / "reconstruct")}
-                == {p.relative_to(clean) for p in _visible(clean / "reconstruct")})
+        assert delivered(out) == delivered(clean)
         got, want = (json.loads((d / "reconstruct" / "metrics.json").read_text()) for d in (out, clean))
         assert got["images_registered"] == want["images_registered"]
         assert abs(got["scale_error"] - want["scale_error"]) < 0.01
 
-    assert kill_trials(command, tmp_path / "clean", tmp_path, max(1, FAULT_TRIALS // 3), seed=3, check_visible=whole,
-                       check_rerun=rerun) >= 1
+    killed, stderr = kill_trials(command, tmp_path / "clean", tmp_path, max(1, FAULT_TRIALS // 3), seed=3,
+                                 check_visible=whole, check_rerun=rerun)
+    assert killed >= 1
+    # COLMAP's own log (glog lines: severity letter, date, time) is in the step's log file, not on the terminal
+    glog = re.compile(r"^[IWEF]\d{8} \d\d:\d\d:\d\d", re.M)
+    assert not glog.search(stderr), stderr[:500]
+    assert len(glog.findall((tmp_path / "clean" / "reconstruct" / "work" / "colmap.log").read_text())) > 10
 
 
 @contextlib.contextmanager
@@ -177,3 +186,36 @@ def test_a_read_only_input_folder_works_and_is_untouched(survey_log, tmp_path):
         assert result.exit_code == 0, result.stderr
     assert {p.name: (p.stat().st_size, p.stat().st_mtime_ns) for p in dive.iterdir()} == before
     assert workspace_outputs(tmp_path / "out" / "ro" / "map")
+
+
+def test_a_dying_dask_worker_loses_no_dive(survey_log, tmp_path):
+    """SIGKILL every Dask worker while they map: each dive is retried on a restarted worker or reported failed in
+    run_summary.json, never missing; the rerun then finishes every dive."""
+    import psutil
+
+    dives = []
+    for name in ("one", "two"):
+        (tmp_path / name).mkdir()
+        dives.append(shutil.copy(survey_log, tmp_path / name / "dive.mcap"))
+    out = tmp_path / "out"
+    command = _command("run", SURVEY, *[Path(d).parent for d in dives], "--engine", "dask", "--workers", "2",
+                       "--memory-limit", "2GiB", "--out", out)
+    proc = subprocess.Popen(command, env=ENV, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+    deadline = time.time() + 180
+    while time.time() < deadline and proc.poll() is None and not list(out.glob("*/.map.partial")):
+        time.sleep(0.05)
+    workers = [p for p in psutil.Process(proc.pid).children(recursive=True) if "spawn" in " ".join(p.cmdline())]
+    assert workers and proc.poll() is None, "the run finished before a worker could be killed"
+    for w in workers:
+        w.kill()
+    proc.wait(timeout=600)
+    assert proc.returncode in (0, 1), proc.stderr.read()
+    summary = json.loads((out / "run_summary.json").read_text())
+    assert sorted(d["dive"] for d in summary["dives"]) == ["one", "two"]
+    for dive in summary["dives"]:
+        for stage in dive["stages"]:
+            assert stage["status"] in ("done", "skipped") or stage["error"] or stage["status"] == "not run", stage
+    _run(command)
+    assert all(s["status"] in ("done", "skipped") for d in json.loads((out / "run_summary.json").read_text())["dives"]
+               for s in d["stages"])

@@ -10,8 +10,10 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import cv2
 import numpy as np
 from rosbags.highlevel import AnyReader
+from rosbags.image import ImageError
 
 from auvpost.io import decode
 from auvpost.io.errors import IngestError
@@ -31,7 +33,7 @@ def _malformed(topic: str, record_ns: int) -> Iterator[None]:
     """A message whose content cannot be decoded (empty, short or inconsistent arrays) as one IngestError."""
     try:
         yield
-    except (ValueError, IndexError, KeyError, TypeError, AttributeError) as err:
+    except (ValueError, IndexError, KeyError, TypeError, AttributeError, ImageError, cv2.error) as err:
         raise IngestError(f"topic {topic}: the message recorded at {record_ns / 1e9:.3f} s is malformed: {err}",
                           hint="drop the topic or the message (e.g. with rosbags-convert), or name another with --sonar-topic") from None
 
@@ -258,8 +260,10 @@ class DiveLog:
     def tf_tree(self) -> TfTree:
         tree = TfTree()
         topics = self.topics_with(Role.TF)
-        for topic, _, _, msg in self.messages(topics):
-            for tf in decode.transforms(msg, static=topic.rstrip("/").endswith("tf_static")):
+        for topic, _, ts, msg in self.messages(topics):
+            with _malformed(topic, ts):
+                transforms = decode.transforms(msg, static=topic.rstrip("/").endswith("tf_static"))
+            for tf in transforms:
                 tree.add(tf)
         return tree
 
@@ -282,8 +286,9 @@ class DiveLog:
         right = self._info_topic(self.topic_for(Role.STEREO_RIGHT), sel.right_info)
         found: dict[str, CameraCalibration] = {}
         wanted = [t for t in (left, right) if t]
-        for topic, _, _, msg in self.messages(wanted):
-            found.setdefault(topic, decode.camera_info(msg))
+        for topic, _, ts, msg in self.messages(wanted):
+            with _malformed(topic, ts):
+                found.setdefault(topic, decode.camera_info(msg))
             if len(found) == len(set(wanted)):
                 break
         return found.get(left), found.get(right)
@@ -304,8 +309,9 @@ class DiveLog:
         left_cal, right_cal = self.calibrations()
         tol = self.options.stereo_tolerance
         pending: dict[str, deque] = {left_topic: deque(), right_topic: deque()}
-        for topic, _, _, msg in self.messages([left_topic, right_topic], start=start, stop=stop):
-            t = decode.stamp(msg)
+        for topic, _, ts, msg in self.messages([left_topic, right_topic], start=start, stop=stop):
+            with _malformed(topic, ts):
+                t = decode.stamp(msg)
             other = right_topic if topic == left_topic else left_topic
             queue = pending[other]
             while queue and queue[0][0] < t - tol:
@@ -313,10 +319,10 @@ class DiveLog:
             if queue and abs(queue[0][0] - t) <= tol:
                 t_other, msg_other = queue.popleft()
                 lmsg, rmsg, tl, tr = (msg, msg_other, t, t_other) if topic == left_topic else (msg_other, msg, t_other, t)
-                yield StereoFrame(
-                    t=tl, left=decode.image(lmsg), right=decode.image(rmsg),
-                    left_calibration=left_cal, right_calibration=right_cal, dt=tr - tl,
-                )
+                with _malformed(f"{left_topic} / {right_topic}", ts):
+                    left, right = decode.image(lmsg), decode.image(rmsg)
+                yield StereoFrame(t=tl, left=left, right=right, left_calibration=left_cal, right_calibration=right_cal,
+                                  dt=tr - tl)
             else:
                 pending[topic].append((t, msg))
                 if len(pending[topic]) > 8:  # the other side lost frames: bound the buffer

@@ -83,6 +83,9 @@ def load_objects(path: Path) -> list[ObjectModel]:
         q = _vector(item.get("orientation", [0, 0, 0, 1]), 4, f"{where}.orientation")
         if abs(np.linalg.norm(q) - 1.0) > 1e-3:
             raise IngestError(f"{where}.orientation is not a unit quaternion (norm {np.linalg.norm(q):.4f})")
+        for key in ("cp_sets", "targets"):
+            if not isinstance(item.get(key) or [], list):
+                raise IngestError(f"{where}.{key}: expected a list, got {item[key]!r}", hint="see docs/objects.md for the format")
         cp_sets: dict[str, dict[int, np.ndarray]] = {}
         for j, cps in enumerate(item.get("cp_sets") or []):
             if not isinstance(cps, dict) or not isinstance(cps.get("points"), dict) or "id" not in cps:

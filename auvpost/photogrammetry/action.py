@@ -16,13 +16,12 @@ from auvpost.io.bag import DiveLog, find_log
 from auvpost.io.dive import DiveInput
 from auvpost.io.errors import IngestError
 from auvpost.io.objects import load_objects
-from auvpost.io.records import CameraCalibration
 from auvpost.io.workspace import StepResult, Workspace, write_json, write_text
 from auvpost.photogrammetry import metrics
 from auvpost.photogrammetry.dense import clean, fuse_stereo, mesh_from_points
 from auvpost.photogrammetry.errors import ReconstructionError
 from auvpost.photogrammetry.images import ImageSet, from_dive, from_folder
-from auvpost.photogrammetry.sfm import run_sfm, similarity
+from auvpost.photogrammetry.sfm import calibration_of_camera, run_sfm, similarity
 from auvpost.photogrammetry.texture import bake, export
 from auvpost.io.nav import camera_poses
 from auvpost.io.truth import load_trajectory, load_true_objects
@@ -94,7 +93,7 @@ def run(source: Path, ws: Workspace, config: Config, *, objects: Path | None = N
         names = [n for n in images.names if n in sparse.world_from_left]
         poses = [sparse.world_from_left[n] for n in names]
         t0 = time.perf_counter()
-        cal = images.left if images.left is not None else _calibration_of(sparse)
+        cal = images.left if images.left is not None else calibration_of_camera(next(iter(sparse.reconstruction.cameras.values())))
         corners, faces, uv, texture = bake(mesh, [images.root / "left" / n for n in names], poses, cal,
                                            rc.texture_size, rc.max_depth)
         export(out, corners, faces, uv, texture)
@@ -130,14 +129,6 @@ def _truth_objects_box(truth: Path, margin: float) -> tuple[np.ndarray, np.ndarr
     lo = np.min([o["bbox_min"] for o in objs], axis=0) - margin
     hi = np.max([o["bbox_max"] for o in objs], axis=0) + margin
     return lo, hi
-
-
-def _calibration_of(sparse):
-    """The first camera of the model as a CameraCalibration (mono folders without calibration)."""
-    cam = next(iter(sparse.reconstruction.cameras.values()))
-    K = cam.calibration_matrix()
-    return CameraCalibration(cam.width, cam.height, K, np.zeros(5), np.eye(3), np.hstack([K, np.zeros((3, 1))]),
-                             "plumb_bob", "camera")
 
 
 def _write_cameras(path: Path, images: ImageSet, sparse) -> None:

@@ -115,13 +115,14 @@ def from_dive(log, root: Path, config: ReconstructConfig, *, region: tuple[np.nd
 
 
 def load_calibration(path: Path) -> tuple[CameraCalibration, np.ndarray | None]:
-    """calibration.yaml: width, height, K (9 numbers), D (optional), right_from_left (16 numbers) or baseline (m)."""
+    """calibration.yaml: width, height, K (9 numbers), D and distortion_model (optional: plumb_bob, rational_polynomial
+    or equidistant, as ROS CameraInfo names them), right_from_left (16 numbers) or baseline (m)."""
     data = read_yaml(path, what="calibration", error=ReconstructionError, hint="see docs/reconstruct.md")
     try:
         K = np.asarray(data["K"], float).reshape(3, 3)
         D = np.asarray(data.get("D", [0, 0, 0, 0, 0]), float)
         cal = CameraCalibration(int(data["width"]), int(data["height"]), K, D, np.eye(3), np.hstack([K, np.zeros((3, 1))]),
-                                "plumb_bob", "camera")
+                                str(data.get("distortion_model", "plumb_bob")), "camera")
         rfl = None
         if "right_from_left" in data:
             rfl = np.asarray(data["right_from_left"], float).reshape(4, 4)

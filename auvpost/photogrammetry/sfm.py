@@ -3,13 +3,17 @@ fixed baseline (metric scale), navigation position priors (the model comes out i
 
 from __future__ import annotations
 
+import contextlib
+import os
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pycolmap
 
+from auvpost.io.records import CameraCalibration
 from auvpost.photogrammetry.config import ReconstructConfig
 from auvpost.photogrammetry.errors import ReconstructionError
 from auvpost.photogrammetry.images import ImageSet
@@ -25,22 +29,83 @@ class SparseModel:
     metric: bool  # scale from a rig baseline or priors; False: arbitrary
 
 
-def _camera(cal) -> pycolmap.Camera:
-    k, d = cal.K, np.resize(np.asarray(cal.D, float), 4) if len(cal.D) else np.zeros(4)
-    return pycolmap.Camera(model="OPENCV", width=cal.width, height=cal.height,
-                           params=[k[0, 0], k[1, 1], k[0, 2], k[1, 2], d[0], d[1], d[2], d[3]])
+# ROS CameraInfo distortion models → (COLMAP camera model, its distortion coefficients in ROS / OpenCV order).
+# plumb_bob is k1 k2 p1 p2 k3: COLMAP's OPENCV holds all but k3, so a non-zero k3 takes FULL_OPENCV (k4–k6 = 0);
+# rational_polynomial is k1 k2 p1 p2 k3 k4 k5 k6 (FULL_OPENCV); equidistant is the fisheye k1 k2 k3 k4.
+_MODELS = {"plumb_bob": ("OPENCV", 4, "FULL_OPENCV", 8), "rational_polynomial": ("FULL_OPENCV", 8, "FULL_OPENCV", 8),
+           "equidistant": ("OPENCV_FISHEYE", 4, "OPENCV_FISHEYE", 4)}
+_ALIASES = {"": "plumb_bob", "radtan": "plumb_bob", "fisheye": "equidistant"}
+
+
+def colmap_camera(cal) -> pycolmap.Camera:
+    """The COLMAP camera of a calibration with every distortion coefficient kept: missing trailing coefficients are
+    zero, none is dropped or invented (a model that cannot hold them is a ReconstructionError)."""
+    name = _ALIASES.get(cal.distortion_model, cal.distortion_model)
+    if name not in _MODELS:
+        raise ReconstructionError(f"distortion model '{cal.distortion_model}' is not supported",
+                                  hint=f"supported: {', '.join(_MODELS)} (ROS CameraInfo names)")
+    short, n_short, full, n_full = _MODELS[name]
+    d = np.asarray(cal.D, float).ravel()
+    if len(d) > n_full and np.any(d[n_full:] != 0):
+        raise ReconstructionError(f"{len(d)} distortion coefficients for {name}, which has {n_full}",
+                                  hint="check the calibration's distortion_model and D")
+    d = np.concatenate([d[:n_full], np.zeros(max(0, n_full - len(d)))])
+    model, n = (short, n_short) if not np.any(d[n_short:]) else (full, n_full)
+    k = np.asarray(cal.K, float)
+    return pycolmap.Camera(model=model, width=cal.width, height=cal.height,
+                           params=[k[0, 0], k[1, 1], k[0, 2], k[1, 2], *d[:n]])
+
+
+def calibration_of_camera(cam: pycolmap.Camera) -> CameraCalibration:
+    """The inverse of colmap_camera for the models it makes (a mono folder's self-calibrated camera)."""
+    model = str(cam.model).rsplit(".", 1)[-1]
+    p = np.asarray(cam.params, float)
+    K = cam.calibration_matrix()
+    if model == "OPENCV_FISHEYE":
+        name, d = "equidistant", p[4:8]
+    elif model in ("OPENCV", "FULL_OPENCV"):
+        d = np.concatenate([p[4:], np.zeros(12 - len(p))])
+        name, d = ("rational_polynomial", d) if np.any(d[5:]) else ("plumb_bob", d[:5])
+    else:
+        raise ReconstructionError(f"COLMAP camera model {model} has no CameraInfo equivalent here")
+    return CameraCalibration(cam.width, cam.height, K, d, np.eye(3), np.hstack([K, np.zeros((3, 1))]), name, "camera")
+
+
+@contextlib.contextmanager
+def colmap_log(path: Path) -> Iterator[None]:
+    """COLMAP's (glog's) messages go to the file path for the length of the block, none to the terminal (only a
+    fatal one still reaches stderr). glog names its file with a time stamp; it is renamed to path at the end."""
+    log = pycolmap.logging
+    log.logtostderr = log.alsologtostderr = False
+    log.stderrthreshold = 3  # FATAL
+    prefix = f"{path}."
+    log.set_log_destination(log.INFO, prefix)
+    for level in (log.WARNING, log.ERROR, log.FATAL):
+        log.set_log_destination(level, "")  # one file for every severity, not one per severity
+    try:
+        yield
+    finally:
+        written = sorted(path.parent.glob(f"{path.name}.*"))
+        if written:
+            os.replace(written[-1], path)
 
 
 def run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_priors: bool = True) -> SparseModel:
-    """Extract, match and map; returns the largest model."""
+    """Extract, match and map; returns the largest model. COLMAP's log: work/colmap.log."""
+    with colmap_log(work / "colmap.log"):
+        return _run_sfm(images, work, config, use_priors=use_priors)
+
+
+def _run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_priors: bool) -> SparseModel:
     db = work / "database.db"
     db.unlink(missing_ok=True)
     seconds: dict[str, float] = {}
     reader = pycolmap.ImageReaderOptions()
     known = images.left is not None
     if known:
-        reader.camera_model = "OPENCV"
-        reader.camera_params = ",".join(str(v) for v in _camera(images.left).params)
+        camera = colmap_camera(images.left)
+        reader.camera_model = str(camera.model).rsplit(".", 1)[-1]
+        reader.camera_params = ",".join(str(v) for v in camera.params)
     extraction = pycolmap.FeatureExtractionOptions()
     extraction.num_threads = -1
     names = [f"left/{n}" for n in images.names] + ([f"right/{n}" for n in images.names] if images.stereo else [])
@@ -58,7 +123,7 @@ def run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_prio
             rfl = images.right_from_left
             other.cam_from_rig = pycolmap.Rigid3d(pycolmap.Rotation3d(rfl[:3, :3]), rfl[:3, 3])
             if images.right is not None:
-                other.camera = _camera(images.right)
+                other.camera = colmap_camera(images.right)
             rig.cameras = [ref, other]
             pycolmap.apply_rig_config([rig], database)
         if priors is not None:

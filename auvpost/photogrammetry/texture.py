@@ -79,7 +79,11 @@ def bake(mesh: o3d.geometry.TriangleMesh, image_paths: list[Path], poses: list[n
         else:
             img = cv2.imread(str(image_paths[j]))
             pose = np.linalg.inv(poses[j])
-            uv, _ = cv2.projectPoints(pts, cv2.Rodrigues(pose[:3, :3])[0], pose[:3, 3], cal.K, cal.D)
+            rvec, tvec = cv2.Rodrigues(pose[:3, :3])[0], pose[:3, 3]
+            if cal.distortion_model == "equidistant":  # the fisheye model has its own projection
+                uv, _ = cv2.fisheye.projectPoints(pts.reshape(-1, 1, 3), rvec, tvec, cal.K, np.asarray(cal.D, float))
+            else:
+                uv, _ = cv2.projectPoints(pts, rvec, tvec, cal.K, cal.D)
             uv = uv.reshape(-1, 2).astype(np.float32)
             bgr = np.concatenate([cv2.remap(img, c[:, :1], c[:, 1:], cv2.INTER_LINEAR).reshape(-1, 3)
                                   for c in np.array_split(uv, max(1, len(uv) // 30000 + 1))])  # remap's size limit

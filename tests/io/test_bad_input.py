@@ -138,6 +138,7 @@ def test_navigation_gap(tmp_path):
     in_gap = sum(1 for i in range(50) if nav[39] < 0.5 + i / 5.0 < nav[40])
     assert summary["beams_without_navigation"] == in_gap * 32
     info = run_cli("info", log, "--json")
+    assert info.exit_code == 0
     assert json.loads(info.stdout)["roles"]["navigation"]["largest_gap_s"] == pytest.approx(4.1, abs=1e-6)
 
 
