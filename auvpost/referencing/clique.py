@@ -44,21 +44,46 @@ def _colour_sort(adj, cand, n):
     return order, colours
 
 
-# Not cached: numba's on-disk cache mishandles recursive functions (it segfaulted here when loaded).
-@numba.njit
-def _expand(adj, clique, size, cand, n, best, best_size, found, n_found, max_found, equal):
-    """Grow `clique[:size]` from `cand[:n]`; records cliques larger than best_size (or equal, with `equal`)."""
-    order, colours = _colour_sort(adj, cand, n)
-    for idx in range(n - 1, -1, -1):
-        bound = size + colours[idx]
-        if bound < best_size[0] or (bound == best_size[0] and not equal):
-            return
-        v = order[idx]
+@numba.njit(cache=True)
+def _push(buf_order, buf_colours, used, order, colours, n):
+    """Append a level's ordered candidates and colours to the stack buffers (grown as needed); returns them."""
+    if used + n > len(buf_order):
+        grown = max(2 * len(buf_order), used + n)
+        o, c = np.empty(grown, np.int64), np.empty(grown, np.int64)
+        o[:used], c[:used] = buf_order[:used], buf_colours[:used]
+        buf_order, buf_colours = o, c
+    buf_order[used:used + n] = order[:n]
+    buf_colours[used:used + n] = colours[:n]
+    return buf_order, buf_colours
+
+
+@numba.njit(cache=True)
+def _expand(adj, clique, size0, cand, n0, best, best_size, found, n_found, max_found, equal):
+    """Grow `clique[:size0]` from `cand[:n0]`; records cliques larger than best_size (or equal, with `equal`).
+    Depth-first with an explicit stack of levels (each: its candidates in colour order, and the next one to try)
+    rather than recursion, which numba cannot cache on disk."""
+    nv = adj.shape[0]
+    start = np.empty(nv + 2, np.int64)  # per level: offset of its candidates in the buffers
+    pos = np.empty(nv + 2, np.int64)  # per level: the index of the next candidate to try (from the last)
+    order, colours = _colour_sort(adj, cand, n0)
+    buf_order, buf_colours = _push(np.empty(4 * n0 + 16, np.int64), np.empty(4 * n0 + 16, np.int64), 0, order, colours, n0)
+    top, used = 0, n0
+    start[0], pos[0] = 0, n0 - 1
+    while top >= 0:
+        idx = pos[top]
+        size = size0 + top
+        if idx < 0 or size + buf_colours[start[top] + idx] < best_size[0] or (
+                size + buf_colours[start[top] + idx] == best_size[0] and not equal):
+            used = start[top]  # this level is done (or bounded): back to the one above
+            top -= 1
+            continue
+        pos[top] = idx - 1
+        v = buf_order[start[top] + idx]
         clique[size] = v
         new = np.empty(idx, np.int64)
         m = 0
         for a in range(idx):
-            u = order[a]
+            u = buf_order[start[top] + a]
             if adj[v, u]:
                 new[m] = u
                 m += 1
@@ -72,10 +97,14 @@ def _expand(adj, clique, size, cand, n, best, best_size, found, n_found, max_fou
                 found[n_found[0], :s] = clique[:s]
                 n_found[0] += 1
         else:
-            _expand(adj, clique, size + 1, new, m, best, best_size, found, n_found, max_found, equal)
+            order, colours = _colour_sort(adj, new, m)
+            buf_order, buf_colours = _push(buf_order, buf_colours, used, order, colours, m)
+            top += 1
+            start[top], pos[top] = used, m - 1
+            used += m
 
 
-@numba.njit
+@numba.njit(cache=True)
 def _max_cliques(adj, min_size, max_found, equal):
     nv = adj.shape[0]
     degree = np.zeros(nv, np.int64)
