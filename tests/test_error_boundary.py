@@ -85,6 +85,9 @@ def test_option_ranges_name_the_option(tmp_path):
         assert_clean_error(run_cli("map", log, "--out", tmp_path / "ws", "--resolution", value), "map.resolution must be > 0")
     assert_clean_error(run_cli("simulate", "--out", tmp_path / "sim", "--duration", "-5"), "sim.duration must be > 0")
     assert_clean_error(run_cli("simulate", "--out", tmp_path / "sim", "--beams", "0"), "sim.mbes.beams must be > 0")
+    assert_clean_error(run_cli("reference", SAMPLE, "--out", tmp_path / "ws", "--start", "-3"), "reference.start must be ≥ 0")
+    assert_clean_error(run_cli("run", REPO / "pipelines" / "survey.yaml", "--validate", "--set", "map.resolution=0"),
+                       "map.resolution must be > 0")
     assert not (tmp_path / "ws").exists() and not (tmp_path / "sim").exists()
 
 

@@ -179,7 +179,9 @@ def _scale_and_accuracy(images: ImageSet, sparse, mesh, truth: Path | None, box,
         eval_box = (np.asarray(registered.get_min_bound()), np.asarray(registered.get_max_bound()))
     truth_pts = metrics.visible_samples(scene, poses, images.left, max_depth, eval_box)
     sample = metrics.sample(registered, 200_000)
-    registered.transform(metrics.refine_registration(sample, truth_pts))
+    refine = metrics.refine_registration(sample, truth_pts)
+    registered.transform(refine)
+    out.update(metrics.placement_error(np.asarray(mesh.vertices), refine @ align))
     registered = registered.crop(o3d.geometry.AxisAlignedBoundingBox(*eval_box))
     return {**out, **metrics.evaluate(registered, scene, truth_pts), "truth_samples": int(len(truth_pts)),
             "evaluation_box": [np.round(eval_box[0], 3).tolist(), np.round(eval_box[1], 3).tolist()]}

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from auvpost.errors import check_options
+
 
 @dataclass
 class ReconstructConfig:
@@ -49,6 +51,16 @@ class ReconstructConfig:
     target_triangles: int = 150000  # decimation
     texture_size: int = 2048  # px, square texture atlas
     crop_to_object: bool = True  # with `object`, keep the mesh within the object's box (+ region_margin)
+
+    def __post_init__(self) -> None:
+        check_options(self, positive=("region_margin", "clahe_clip", "sequential_overlap", "spatial_max_distance",
+                                       "prior_sigma", "max_depth", "voxel", "tsdf_truncation", "tsdf_weight_threshold",
+                                       "sgbm_disparities", "sgbm_block", "motion_gate", "sgbm_sigma_disparity",
+                                       "target_triangles", "texture_size"),
+                      non_negative=("start", "stop", "blur_ratio", "empty_std", "spatial_neighbors", "depth_margin",
+                                    "crop_occlusion_tolerance", "sgbm_p1", "sgbm_p2", "sgbm_uniqueness",
+                                    "motion_neighbors", "motion_min_baseline", "motion_max_baseline", "motion_max_angle",
+                                    "motion_max_extent"))
 
     @property
     def fusion_range(self) -> float:

@@ -45,6 +45,16 @@ def refine_registration(model_pts: np.ndarray, truth_pts: np.ndarray, max_distan
     return np.asarray(result.transformation)
 
 
+def placement_error(vertices: np.ndarray, model_to_truth: np.ndarray) -> dict:
+    """Where the delivered model sits, not only its shape: how far the alignment onto the truth (similarity, then
+    ICP) moves its vertices (RMS, m) and turns it (deg). The F-scores are measured after that alignment."""
+    moved = vertices @ model_to_truth[:3, :3].T + model_to_truth[:3, 3] - vertices
+    rotation = model_to_truth[:3, :3] / np.cbrt(np.linalg.det(model_to_truth[:3, :3]))  # the scale taken out
+    angle = np.degrees(np.arccos(np.clip((np.trace(rotation) - 1.0) / 2.0, -1.0, 1.0)))
+    return {"placement_error_m": round(float(np.sqrt(np.mean(np.sum(moved ** 2, axis=1)))), 4),
+            "placement_error_deg": round(float(angle), 3)}
+
+
 def evaluate(model: o3d.geometry.TriangleMesh, truth: o3d.geometry.TriangleMesh, truth_pts: np.ndarray) -> dict:
     """Distances both ways: the model's surface samples to the true surface, the visible truth samples to the model.
     A model with no surface where it is evaluated scores 0 (nothing right, nothing covered)."""

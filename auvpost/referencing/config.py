@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import StrEnum
 
+from auvpost.errors import check_options
 from auvpost.vision.stereo import StereoSettings
 
 
@@ -38,3 +39,9 @@ class ReferenceConfig:
     refine_min_rate: float = 0.5  # --refine-model keeps the CPs identified in at least this share of the frames
     # that had them in view
     stereo: StereoSettings = field(default_factory=StereoSettings)
+
+    def __post_init__(self) -> None:
+        check_options(self, positive=("max_range", "min_points", "prior_k", "nav_sigma", "tracking_sigma",
+                                       "tracking_min_points", "same_pose_tolerance", "exhaustive_max_checks"),
+                      non_negative=("start", "stop", "image_margin", "nav_heading_sigma_deg", "tracking_window",
+                                    "tracking_drift", "tracking_heading_sigma_deg", "refine_min_rate"))

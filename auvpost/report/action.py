@@ -60,7 +60,7 @@ def _slices(map_dir: Path, summary: dict, count: int):
 
 
 MODEL_KEYS = ("images_selected", "images_registered", "scale_error", "scale_reference", "camera_position_rmse_m",
-              "accuracy_median_m", "completeness_median_m", "triangles", "seconds")
+              "placement_error_m", "placement_error_deg", "accuracy_median_m", "completeness_median_m", "triangles", "seconds")
 PLAN_KEYS = ("kind", "length_m", "duration_s", "min_clearance_m")
 
 

@@ -37,6 +37,8 @@ def test_registration_scale_and_accuracy_against_the_truth(model):
     assert m["registered_share"] >= 0.95
     assert m["scale_reference"] == "truth" and m["scale_error"] < 0.005
     assert m["camera_position_rmse_m"] < 0.05  # the refined cameras against the true ones
+    # the delivered model sits where the navigation put it: decimetres off the truth, not centimetres nor metres
+    assert 0.0 < m["placement_error_m"] < 1.0 and m["placement_error_deg"] < 5.0
     # 20 s of passes see much of the object from one side only: the model is accurate (median 1.2 cm, 97 % of it
     # within 5 cm of the truth), its completeness is what these images allow (the whole dive: docs/reconstruct.md)
     assert m["accuracy_median_m"] < 0.03 and m["precision"]["0.05"] > 0.9
