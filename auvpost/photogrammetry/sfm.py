@@ -56,6 +56,9 @@ def colmap_camera(cal) -> pycolmap.Camera:
                            params=[k[0, 0], k[1, 1], k[0, 2], k[1, 2], *d[:n]])
 
 
+_RADIAL_FROM = {"SIMPLE_PINHOLE": 3, "PINHOLE": 4, "SIMPLE_RADIAL": 3, "RADIAL": 3}  # index of k1 in the params
+
+
 def calibration_of_camera(cam: pycolmap.Camera) -> CameraCalibration:
     """The inverse of colmap_camera for the models it makes (a mono folder's self-calibrated camera)."""
     model = str(cam.model).rsplit(".", 1)[-1]
@@ -66,6 +69,9 @@ def calibration_of_camera(cam: pycolmap.Camera) -> CameraCalibration:
     elif model in ("OPENCV", "FULL_OPENCV"):
         d = np.concatenate([p[4:], np.zeros(12 - len(p))])
         name, d = ("rational_polynomial", d) if np.any(d[5:]) else ("plumb_bob", d[:5])
+    elif model in _RADIAL_FROM:  # what COLMAP self-calibrates: radial terms k1 [k2] after f cx cy (or fx fy cx cy)
+        radial = p[_RADIAL_FROM[model]:]
+        name, d = "plumb_bob", np.concatenate([radial, np.zeros(5 - len(radial))])
     else:
         raise ReconstructionError(f"COLMAP camera model {model} has no CameraInfo equivalent here")
     return CameraCalibration(cam.width, cam.height, K, d, np.eye(3), np.hstack([K, np.zeros((3, 1))]), name, "camera")

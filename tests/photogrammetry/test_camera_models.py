@@ -57,3 +57,18 @@ def test_coefficients_are_never_dropped():
         colmap_camera(_calibration("equidistant", [0.1, 0.01, 0.0, 0.0, 0.2, 0.0, 0.0, 0.0]))
     with pytest.raises(ReconstructionError, match="not supported"):
         colmap_camera(_calibration("division", [0.1]))
+
+
+@pytest.mark.parametrize("model, params, d", [("SIMPLE_RADIAL", [500.0, 320.0, 240.0, -0.08], [-0.08, 0, 0, 0, 0]),
+                                              ("RADIAL", [500.0, 320.0, 240.0, -0.08, 0.01], [-0.08, 0.01, 0, 0, 0]),
+                                              ("PINHOLE", [500.0, 505.0, 320.0, 240.0], [0, 0, 0, 0, 0])])
+def test_a_self_calibrated_camera_projects_as_its_calibration(model, params, d):
+    """A folder without calibration: COLMAP's own camera, read back, projects as COLMAP does (OpenCV's k1, k2)."""
+    import pycolmap
+
+    camera = pycolmap.Camera(model=model, width=640, height=480, params=params)
+    cal = calibration_of_camera(camera)
+    np.testing.assert_allclose(cal.D, d)
+    pts = _points()
+    want, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), cal.K, cal.D)
+    np.testing.assert_allclose(camera.img_from_cam(pts), want.reshape(-1, 2), atol=1e-6)
