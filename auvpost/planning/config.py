@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from auvpost.errors import check_options
+
 
 @dataclass
 class VehicleLimits:
@@ -14,6 +16,10 @@ class VehicleLimits:
     max_depth: float = 300.0  # m
     min_depth: float = 1.0  # m, stays submerged
     safety_distance: float = 2.0  # m, least clearance to any occupied voxel
+
+    def __post_init__(self) -> None:
+        check_options(self, positive=("speed", "max_depth"),
+                      non_negative=("turn_radius", "min_altitude", "min_depth", "safety_distance"))
 
 
 @dataclass
@@ -27,12 +33,20 @@ class SensorLimits:
     scanner_hfov_deg: float = 90.0
     scanner_vfov_deg: float = 60.0
 
+    def __post_init__(self) -> None:
+        check_options(self, positive=("mbes_swath_deg", "camera_hfov_deg", "camera_max_range", "camera_max_incidence_deg", "scanner_range", "scanner_hfov_deg", "scanner_vfov_deg"),
+                      non_negative=("camera_min_range",))
+
 
 @dataclass
 class SurveyConfig:
     altitude: float = 8.0  # m above the seabed (sets the swath width)
     overlap: float = 0.2  # share of the swath shared by neighbouring tracks
     depth: float | None = None  # m, constant survey depth; None = seabed depth − altitude, from the map or the polygon's z
+
+    def __post_init__(self) -> None:
+        check_options(self, positive=("altitude",),
+                      non_negative=("depth",))
 
 
 @dataclass
@@ -45,6 +59,10 @@ class PhotoConfig:
     goal_bias: float = 0.3  # share of samples drawn from the high-information cells
     yaw_bins: int = 4  # heading discretisation of the visited states (90°, Viswanathan 2017)
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        check_options(self, positive=("altitude", "length_budget", "iterations", "step", "yaw_bins"),
+                      non_negative=("margin", "goal_bias"))
 
 
 @dataclass
@@ -62,11 +80,19 @@ class ScanConfig:
     rays_v: int = 32
     seed: int = 0
 
+    def __post_init__(self) -> None:
+        check_options(self, positive=("resolution", "candidates", "max_views", "target_coverage", "rays_h", "rays_v"),
+                      non_negative=("safety_distance", "turn_radius", "w_d", "w_f", "w_ct"))
+
 
 @dataclass
 class AuditConfig:
     min_views: int = 3  # views photogrammetry needs per surface point
     margin: float = 1.0  # m around the object when its surface comes from the map
+
+    def __post_init__(self) -> None:
+        check_options(self, positive=("min_views",),
+                      non_negative=("margin",))
 
 
 @dataclass
