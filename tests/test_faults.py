@@ -61,7 +61,8 @@ def kill_trials(command: list[str], clean: Path, root: Path, trials: int, seed: 
         try:
             proc.wait(timeout=rng.uniform(0.2, 1.0) * duration)
         except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
+            with contextlib.suppress(ProcessLookupError):  # it may end in between
+                os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
             killed += 1
         if out.exists():
@@ -208,7 +209,8 @@ def test_a_dying_dask_worker_loses_no_dive(survey_log, tmp_path):
     workers = [p for p in psutil.Process(proc.pid).children(recursive=True) if "spawn" in " ".join(p.cmdline())]
     assert workers and proc.poll() is None, "the run finished before a worker could be killed"
     for w in workers:
-        w.kill()
+        with contextlib.suppress(psutil.NoSuchProcess):  # a worker may end in between
+            w.kill()
     proc.wait(timeout=600)
     assert proc.returncode in (0, 1), proc.stderr.read()
     summary = json.loads((out / "run_summary.json").read_text())
