@@ -31,6 +31,12 @@ def read_yaml(path, *, what: str, error: type[AuvpostError], hint: str = "") -> 
         raise error(f"{what} {path} is not valid YAML: {str(err).splitlines()[0]}", hint=hint) from None
 
 
+def report_bug(err: BaseException, workspace=None) -> str:
+    """The one line that reports an unexpected error (a bug of auvpost's), its traceback saved by save_traceback."""
+    first = str(err).splitlines()[0] if str(err) else ""
+    return f"internal error: {type(err).__name__}: {first} (a bug; the traceback is in {save_traceback(err, workspace)})"
+
+
 def save_traceback(err: BaseException, workspace=None) -> str:
     """Write err's traceback to WORKSPACE/error.log (or, without a writable workspace, a file in the temporary
     folder) and return the path: a bug's evidence, kept out of the user's terminal."""

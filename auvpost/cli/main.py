@@ -14,7 +14,7 @@ from rich.console import Console
 from rich.table import Table
 
 from auvpost import progress
-from auvpost.errors import AuvpostError, save_traceback
+from auvpost.errors import AuvpostError, report_bug
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Offline post-processing of AUV inspection dives.")
@@ -55,9 +55,7 @@ def guarded(fn):
         except Exception as err:  # noqa: BLE001 — the boundary: nothing unexpected leaves as a bare traceback
             if _state["debug"]:
                 raise
-            where = save_traceback(err, kwargs.get("out") or kwargs.get("ws"))
-            typer.echo(f"internal error: {type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''} "
-                       f"(a bug; the traceback is in {where})", err=True)
+            typer.echo(report_bug(err, kwargs.get("out") or kwargs.get("ws")), err=True)
             raise typer.Exit(EXIT_BUG) from None
     return wrapper
 

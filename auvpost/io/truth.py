@@ -48,7 +48,8 @@ def load_true_objects(path: Path) -> list[dict]:
             for key, n in (("position", 3), ("orientation", 4), ("bbox_min", 3), ("bbox_max", 3)):
                 if np.asarray(o[key], float).shape != (n,):
                     raise ValueError(f"{key} of object {o.get('id')} is not {n} numbers")
-            str(o["id"])
+            if "id" not in o:
+                raise KeyError("id")
     except OSError as err:
         raise IngestError(f"cannot read true objects {path}: {err.strerror}", hint=_HINT) from None
     except (ValueError, KeyError, TypeError) as err:

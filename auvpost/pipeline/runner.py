@@ -13,7 +13,7 @@ from pathlib import Path
 import yaml
 
 from auvpost.config import load_config
-from auvpost.errors import AuvpostError, save_traceback
+from auvpost.errors import AuvpostError, report_bug
 from auvpost.io.dive import DiveInput
 from auvpost.io.workspace import Workspace, write_json, write_text
 from auvpost.pipeline.errors import PipelineError
@@ -88,8 +88,7 @@ def _describe(err: Exception, workspace: Path) -> str:
     """A failed stage's one line: auvpost's own error as it is; anything else as a bug, its traceback saved."""
     if isinstance(err, AuvpostError):
         return err.one_line()
-    where = save_traceback(err, workspace)
-    return f"internal error: {type(err).__name__}: {err} (a bug; the traceback is in {where})"
+    return report_bug(err, workspace)
 
 
 def failed_dive(pipeline: Pipeline, dive_path: str, out_dir: str, error: str) -> DiveOutcome:
