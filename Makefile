@@ -11,9 +11,10 @@ LOCK := requirements.lock
 # A new venv whenever the lock or pyproject.toml changes, installed from the lock only (pip, setuptools included),
 # so that `pip freeze --all` equals the lock (tests/test_lock.py checks it).
 $(STAMP): pyproject.toml $(LOCK)
-	@# system packages: libusb-1.0 for open3d; chromium to check the HTML report in the tests
-	@if [ "$$(id -u)" = 0 ] && { ! ldconfig -p | grep -q libusb-1.0 || ! command -v chromium >/dev/null; }; then \
-	  apt-get update -q && apt-get install -y -q libusb-1.0-0 chromium; fi
+	@# system packages: libusb-1.0 for open3d; chromium prints the PDF report and checks the HTML one in the tests;
+	@# poppler-utils reads the PDF back in the tests
+	@if [ "$$(id -u)" = 0 ] && { ! ldconfig -p | grep -q libusb-1.0 || ! command -v chromium >/dev/null || \
+	  ! command -v pdftoppm >/dev/null; }; then apt-get update -q && apt-get install -y -q libusb-1.0-0 chromium poppler-utils; fi
 	$(PY) -m venv --clear $(VENV)
 	$(BIN)/pip install -q -c $(LOCK) pip setuptools
 	$(BIN)/pip install -q --no-build-isolation -c $(LOCK) -e '.[test,bench]'

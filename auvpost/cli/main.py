@@ -6,6 +6,7 @@ import functools
 import json
 import logging
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -276,10 +277,12 @@ def run(
 def report(
     workspaces: Annotated[list[Path], typer.Argument(metavar="WS...", help="Workspaces of one or more dives.")],
     out: Annotated[Path, typer.Option("--out", help="Folder of the report (its report/ step).")],
+    pdf: Annotated[bool, typer.Option("--pdf", help="Also print it to report.pdf (headless Chromium).")] = False,
     force: ForceOpt = False,
     config: ConfigOpt = None,
 ) -> None:
-    """One self-contained HTML report (and report.json) of one dive, or of a campaign of several."""
+    """One self-contained HTML report (and report.json) of one dive, or of a campaign of several; --pdf adds
+    report.pdf."""
     from auvpost.config import load_config
     from auvpost.io.workspace import Workspace
     from auvpost.report.action import run as run_report
@@ -289,6 +292,8 @@ def report(
     if missing:
         raise ReportError(f"workspace {missing[0]} does not exist", hint="give folders written by auvpost run / map")
     cfg = load_config(config_file=config).report
+    if pdf:
+        cfg = replace(cfg, pdf=True)
     result = run_report([Workspace(w) for w in workspaces], Workspace(out), cfg, force=force)
     typer.echo(str(result.directory / "report.html"))
 

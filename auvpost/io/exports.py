@@ -54,14 +54,29 @@ def write_geotiff(path: Path, grid: np.ndarray, *, x0: float, y0: float, resolut
         tifffile.imwrite(tmp, north_up, description=description, extratags=extratags, photometric="minisblack")
 
 
+def hillshade(z: np.ndarray, resolution: float, *, azimuth_deg: float = 315.0, altitude_deg: float = 45.0) -> np.ndarray:
+    """Lambertian shading in [0, 1] of a height grid (row 0 south) lit from the azimuth (clockwise from north)
+    and altitude GDAL's gdaldem uses by default; NaN where z is."""
+    filled = np.where(np.isfinite(z), z, np.nanmedian(z) if np.isfinite(z).any() else 0.0)
+    dz_dy, dz_dx = np.gradient(filled, resolution)
+    az, alt = np.radians(azimuth_deg), np.radians(altitude_deg)
+    light = np.array([np.sin(az) * np.cos(alt), np.cos(az) * np.cos(alt), np.sin(alt)])  # east, north, up
+    normal_len = np.sqrt(dz_dx ** 2 + dz_dy ** 2 + 1.0)
+    shade = (-dz_dx * light[0] - dz_dy * light[1] + light[2]) / normal_len
+    return np.where(np.isfinite(z), np.clip(shade, 0.0, 1.0), np.nan)
+
+
 def write_png_preview(path: Path, grid: np.ndarray, *, boxes: list[tuple[int, int, int, int]] = (),
-                      labels: list[str] = ()) -> None:
-    """Colour-mapped PNG of a grid (north up), no-data black, with boxes (col0, row0, col1, row1; row 0 south)."""
+                      labels: list[str] = (), shade: np.ndarray | None = None) -> None:
+    """Colour-mapped PNG of a grid (north up), no-data black, with boxes (col0, row0, col1, row1; row 0 south);
+    with a hillshade (hillshade()), the colours are modulated by it, as a shaded relief."""
     valid = np.isfinite(grid)
     lo, hi = (np.percentile(grid[valid], [1, 99]) if valid.any() else (0.0, 1.0))
     scaled = np.zeros(grid.shape, np.uint8)
     scaled[valid] = np.clip((grid[valid] - lo) / max(hi - lo, 1e-9) * 255, 0, 255).astype(np.uint8)
     img = cv2.applyColorMap(scaled, cv2.COLORMAP_VIRIDIS)
+    if shade is not None:
+        img = (img * (0.35 + 0.65 * np.nan_to_num(shade))[..., None]).astype(np.uint8)
     img[~valid] = 0
     rows = grid.shape[0]
     img = np.ascontiguousarray(img[::-1])

@@ -11,14 +11,15 @@ import numpy as np
 from auvpost.config import Config, as_dict
 from auvpost.io.bag import DiveLog
 from auvpost.io.dive import DiveInput
-from auvpost.io.exports import write_geotiff, write_octomap_bt, write_ply_points, write_png_preview
+from auvpost.io.exports import hillshade, write_geotiff, write_octomap_bt, write_ply_points, write_png_preview
 from auvpost.io.objects import load_objects
 from auvpost.io.records import Role
 from auvpost.io.workspace import StepResult, Workspace, write_json
 from auvpost.mapping.errors import MappingError
 from auvpost.mapping.rays import RayStats, dive_rays
 from auvpost.mapping.store import save_map
-from auvpost.mapping.terrain import detect_objects, elevation_map, information_map, match_detections
+from auvpost.mapping.terrain import (COVERAGE_INTERPOLATED, COVERAGE_SOUNDED, SoundingGrid, detect_objects,
+                                     gridded_elevation, information_map, match_detections)
 from auvpost.mapping.voxels import SensorModel, VoxelMap, logodds
 from auvpost.progress import progress
 
@@ -26,10 +27,12 @@ STEP = "map"
 PINGS_PER_BATCH = 32
 
 
-def build_voxel_map(log: DiveLog, config: Config) -> tuple[VoxelMap, RayStats, float, str]:
-    """Integrate every sonar beam of the log; returns (map, ray statistics, navigation σ (m), world frame)."""
+def build_voxel_map(log: DiveLog, config: Config) -> tuple[VoxelMap, SoundingGrid, RayStats, float, str]:
+    """Integrate every sonar beam of the log and grid its soundings; returns (map, soundings, ray statistics,
+    navigation σ (m), world frame)."""
     mc = config.map
     vm = VoxelMap(mc.resolution, SensorModel.from_probabilities(mc.p_hit, mc.p_miss, mc.clamp_min, mc.clamp_max))
+    soundings = SoundingGrid(mc.resolution)
     stats = RayStats()
     track = None if mc.static_pose is not None else log.nav_track()
     frame = "static" if track is None else (track.frame or "map")
@@ -42,6 +45,7 @@ def build_voxel_map(log: DiveLog, config: Config) -> tuple[VoxelMap, RayStats, f
                                      batch_size=PINGS_PER_BATCH):
             if len(rays.hits):
                 vm.integrate(rays.origins, rays.ends, rays.hits, rays.scan_starts)
+                soundings.add(rays)
             advance(pings)
     if stats.hits == 0:
         raise MappingError(f"no usable sonar returns in {log.path} ({stats.beams} beams, {stats.invalid} invalid, "
@@ -51,7 +55,7 @@ def build_voxel_map(log: DiveLog, config: Config) -> tuple[VoxelMap, RayStats, f
         sigma = track.position_sigma() if track is not None else float("nan")
         if not np.isfinite(sigma):
             sigma = mc.nav_sigma_default
-    return vm, stats, float(sigma), frame
+    return vm, soundings, stats, float(sigma), frame
 
 
 def run(dive: DiveInput, workspace: Workspace, config: Config, *, force: bool = False) -> StepResult:
@@ -65,12 +69,14 @@ def run(dive: DiveInput, workspace: Workspace, config: Config, *, force: bool = 
     def build(out: Path) -> None:
         t0 = time.perf_counter()
         with DiveLog(dive.log, options=config.ingest) as log:
-            vm, stats, sigma, frame = build_voxel_map(log, config)
+            vm, soundings, stats, sigma, frame = build_voxel_map(log, config)
         t_integrate = time.perf_counter() - t0
         mc = config.map
         ijk, lo = vm.known_voxels()
         occupied = lo > logodds(mc.occupied_threshold)
-        elevation = elevation_map(ijk, lo, vm.resolution, mc.elevation_threshold)
+        spacing = soundings.spacing()
+        radius = mc.fill_radius if mc.fill_radius is not None else max(spacing, vm.resolution * np.sqrt(2))
+        elevation, coverage = gridded_elevation(soundings, radius)
         info = information_map(elevation, sigma)
         detections = detect_objects(elevation, info, mc)
         match_detections(detections, objects)
@@ -80,10 +86,12 @@ def run(dive: DiveInput, workspace: Workspace, config: Config, *, force: bool = 
         write_octomap_bt(out / "map.bt", ijk, occupied, vm.resolution)
         geo = dict(x0=elevation.x0, y0=elevation.y0, resolution=elevation.resolution, frame=frame)
         write_geotiff(out / "elevation.tif", elevation.values, description="elevation (m, ENU z)", **geo)
+        write_geotiff(out / "coverage.tif", coverage, description="0 no sounding, 1 sounded, 2 interpolated", **geo)
         write_geotiff(out / "information.tif", info.values, description="information I = B * G", **geo)
         boxes = [d.pixel_box for d in detections]
         names = [d.matched_object or d.id for d in detections]
-        write_png_preview(out / "elevation.png", elevation.values, boxes=boxes, labels=names)
+        write_png_preview(out / "elevation.png", elevation.values, boxes=boxes, labels=names,
+                          shade=hillshade(elevation.values, elevation.resolution))
         write_png_preview(out / "information.png", info.values, boxes=boxes, labels=names)
         dets = [d.as_dict() for d in detections]
         write_json(out / "detections.json", {"frame": frame, "detections": dets})
@@ -98,7 +106,10 @@ def run(dive: DiveInput, workspace: Workspace, config: Config, *, force: bool = 
             "rays_per_second": round(vm.rays / max(t_integrate, 1e-9), 1),
             "peak_memory_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
             "elevation_grid": {"x0": elevation.x0, "y0": elevation.y0, "resolution": elevation.resolution,
-                               "shape": list(elevation.values.shape)},
+                               "shape": list(elevation.values.shape), "fill_radius_m": round(radius, 3),
+                               "sounding_spacing_m": round(spacing, 3),
+                               "cells_sounded": int((coverage == COVERAGE_SOUNDED).sum()),
+                               "cells_interpolated": int((coverage == COVERAGE_INTERPOLATED).sum())},
             "detections": dets,
         })
 

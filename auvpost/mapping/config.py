@@ -15,7 +15,8 @@ class MapConfig:
     clamp_min: float = 0.1192  # probability clamping, as OctoMap (log-odds −2.0)
     clamp_max: float = 0.971  # (log-odds +3.51)
     occupied_threshold: float = 0.5  # P above which a voxel counts as occupied
-    elevation_threshold: float = 0.4  # τ: P above which a voxel can be the elevation map's top (Viswanathan 2017)
+    elevation_threshold: float = 0.4  # τ: P above which a voxel is the planners' ground (Viswanathan 2017)
+    fill_radius: float | None = None  # m: elevation holes filled within it; None = the soundings' spacing
     clear_beyond_max_range: bool = False  # a beam with no return within max range clears free space up to max range
     max_range: float = 60.0  # m: returns beyond are not hits
     nav_sigma: float | None = None  # m: σ of the information map's Gaussian; None = from the nav covariance
@@ -26,6 +27,6 @@ class MapConfig:
     static_pose: list[float] | None = None  # x y z qx qy qz qw of a fixed-mount sonar (tank, tripod); skips nav
 
     def __post_init__(self) -> None:
-        check_options(self, positive=("resolution", "max_range", "nav_sigma", "nav_sigma_default", "detection_k"),
+        check_options(self, positive=("resolution", "fill_radius", "max_range", "nav_sigma", "nav_sigma_default", "detection_k"),
                       non_negative=("min_object_area", "min_object_height"),
                       probability=("p_hit", "p_miss", "clamp_min", "clamp_max", "occupied_threshold", "elevation_threshold"))

@@ -1,14 +1,16 @@
-"""From the voxel map: the elevation map, the information map I = B * G (ALGORITHMS.md §2), and the objects."""
+"""The elevation map gridded from the soundings, the information map I = B * G (ALGORITHMS.md §2) on it, and the
+objects found in them; the voxel map's top surface (the ground the planners keep their altitude over)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
+from scipy import ndimage, signal
 
 from auvpost.io.objects import ObjectModel
 from auvpost.mapping.config import MapConfig
+from auvpost.mapping.rays import RayBatch
 from auvpost.mapping.voxels import logodds
 
 
@@ -25,9 +27,119 @@ class Grid:
         return self.x0 + (cols + 0.5) * self.resolution, self.y0 + (rows + 0.5) * self.resolution
 
 
+SPACING_BIN = 0.01  # m: the sounding-spacing histograms' bin
+SPACING_BINS = 2000  # up to 20 m
+GROW = 256  # cells the sounding grid grows by at a time
+
+
+class SoundingGrid:
+    """The soundings (beam returns, world frame) binned per cell as they stream in — count, Σz and Σz², mbgrid's
+    mean grid — and histograms of their spacing across track (beam to beam in a ping) and along track (ping to
+    ping), which set the interpolation radius. Memory follows the surveyed area, not the dive's length."""
+
+    def __init__(self, resolution: float) -> None:
+        self.resolution = resolution
+        self.col0 = self.row0 = 0  # cell index of array element [0, 0]
+        self.count = np.zeros((0, 0), np.int64)
+        self.total = np.zeros((0, 0))
+        self.squares = np.zeros((0, 0))
+        self.across = np.zeros(SPACING_BINS, np.int64)
+        self.along = np.zeros(SPACING_BINS, np.int64)
+        self._last_centre: np.ndarray | None = None
+
+    def add(self, rays: RayBatch) -> None:
+        """The hits of a batch of rays; per ping (rays.scan_starts) the spacing of its returns."""
+        for a, b in zip(rays.scan_starts[:-1], rays.scan_starts[1:]):
+            ends = rays.ends[a:b][rays.hits[a:b]]
+            if len(ends) == 0:
+                continue
+            if len(ends) > 1:
+                gaps = np.hypot(*np.diff(ends[:, :2], axis=0).T)
+                self._histogram(self.across, np.percentile(gaps, 95))  # the swath's edge, a dropped beam
+            centre = np.median(ends[:, :2], axis=0)
+            if self._last_centre is not None:
+                self._histogram(self.along, float(np.hypot(*(centre - self._last_centre))))
+            self._last_centre = centre
+        points = rays.ends[rays.hits]
+        if len(points) == 0:
+            return
+        cols = np.floor(points[:, 0] / self.resolution).astype(np.int64)
+        rows = np.floor(points[:, 1] / self.resolution).astype(np.int64)
+        self._cover(cols.min(), cols.max(), rows.min(), rows.max())
+        shape = self.count.shape
+        flat = np.ravel_multi_index((rows - self.row0, cols - self.col0), shape)
+        size = shape[0] * shape[1]
+        self.count += np.bincount(flat, minlength=size).reshape(shape)
+        self.total += np.bincount(flat, points[:, 2], minlength=size).reshape(shape)
+        self.squares += np.bincount(flat, points[:, 2] ** 2, minlength=size).reshape(shape)
+
+    @staticmethod
+    def _histogram(hist: np.ndarray, value: float) -> None:
+        hist[min(int(value / SPACING_BIN), SPACING_BINS - 1)] += 1
+
+    def _cover(self, c0: int, c1: int, r0: int, r1: int) -> None:
+        """Grow the arrays (by GROW cells at a time) to hold cells c0..c1 × r0..r1."""
+        rows, cols = self.count.shape
+        if rows and r0 >= self.row0 and r1 < self.row0 + rows and c0 >= self.col0 and c1 < self.col0 + cols:
+            return
+        if not rows:
+            self.row0, self.col0 = r0, c0
+        new_r0, new_c0 = min(r0, self.row0) - GROW * (r0 < self.row0), min(c0, self.col0) - GROW * (c0 < self.col0)
+        new_r1 = max(r1 + 1 + GROW * (r1 >= self.row0 + rows), self.row0 + rows)
+        new_c1 = max(c1 + 1 + GROW * (c1 >= self.col0 + cols), self.col0 + cols)
+        pad = ((self.row0 - new_r0, new_r1 - self.row0 - rows), (self.col0 - new_c0, new_c1 - self.col0 - cols))
+        self.count, self.total, self.squares = (np.pad(a, pad) for a in (self.count, self.total, self.squares))
+        self.row0, self.col0 = new_r0, new_c0
+
+    def spacing(self) -> float:
+        """The soundings' spacing (m): the larger of the medians across and along track (0 without data)."""
+        return max(_histogram_median(self.across), _histogram_median(self.along))
+
+
+def _histogram_median(hist: np.ndarray) -> float:
+    n = hist.sum()
+    if n == 0:
+        return 0.0
+    return (int(np.searchsorted(np.cumsum(hist), n / 2)) + 0.5) * SPACING_BIN
+
+
+COVERAGE_EMPTY, COVERAGE_SOUNDED, COVERAGE_INTERPOLATED = 0, 1, 2
+
+
+def gridded_elevation(soundings: SoundingGrid, radius: float) -> tuple[Grid, np.ndarray]:
+    """(elevation, coverage): the mean height of each cell's soundings; an empty cell within `radius` (m) of
+    sounded ones takes their inverse-distance-weighted mean (the beam and ping gaps, a dropped beam), a wider
+    hole stays NaN. Coverage per cell: COVERAGE_EMPTY, _SOUNDED or _INTERPOLATED. Cropped to the data."""
+    res = soundings.resolution
+    count = soundings.count
+    if not count.any():
+        return Grid(np.full((1, 1), np.nan), 0.0, 0.0, res), np.zeros((1, 1), np.uint8)
+    rows, cols = np.nonzero(count)
+    crop = (slice(rows.min(), rows.max() + 1), slice(cols.min(), cols.max() + 1))
+    count = count[crop]
+    sounded = count > 0
+    mean = np.where(sounded, soundings.total[crop] / np.maximum(count, 1), 0.0)
+    reach = int(np.floor(radius / res))
+    values = np.where(sounded, mean, np.nan)
+    coverage = sounded.astype(np.uint8) * COVERAGE_SOUNDED
+    if reach >= 1:
+        dy, dx = np.mgrid[-reach:reach + 1, -reach:reach + 1]
+        d = np.hypot(dx, dy)
+        kernel = np.where((d > 0) & (d <= radius / res), 1.0 / np.maximum(d, 1.0) ** 2, 0.0)
+        weight = signal.oaconvolve(sounded.astype(float), kernel, mode="same")
+        weighted = signal.oaconvolve(mean, kernel, mode="same")
+        near = ndimage.distance_transform_edt(~sounded) * res <= radius
+        fill = ~sounded & near & (weight > 1e-9)
+        values[fill] = weighted[fill] / weight[fill]
+        coverage[fill] = COVERAGE_INTERPOLATED
+    x0 = float((soundings.col0 + crop[1].start) * res)
+    y0 = float((soundings.row0 + crop[0].start) * res)
+    return Grid(values, x0, y0, res), coverage
+
+
 def elevation_map(ijk: np.ndarray, lo: np.ndarray, resolution: float, threshold: float) -> Grid:
-    """Per column, the centre height of the highest voxel with occupancy above threshold (NaN where none);
-    ijk, lo: the known voxels and their log-odds."""
+    """The voxel map's top: per column, the centre height of the highest voxel with occupancy above threshold
+    (NaN where none) — what a vehicle must clear; ijk, lo: the known voxels and their log-odds."""
     ijk = ijk[lo > logodds(threshold)]
     res = resolution
     if len(ijk) == 0:

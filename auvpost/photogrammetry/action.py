@@ -30,13 +30,22 @@ STEP = "reconstruct"
 EVAL_MARGIN = 0.5  # m around the true objects' boxes: the region the accuracy is measured in
 
 
+DETECTED = "detected"  # the `object` that means every object the map found
+
+
 def _region(object_id: str, objects: Path | None, ws: Workspace) -> tuple[np.ndarray, np.ndarray]:
-    """An object's box (world): its map detection when the workspace has one, else its objects.yaml mesh or CPs."""
+    """An object's box (world): its map detection when the workspace has one, else its objects.yaml mesh or CPs;
+    for DETECTED, the box around every detection of the map."""
     det_path = ws.step_dir("map") / "detections.json"
-    if det_path.exists():
-        for d in json.loads(det_path.read_text())["detections"]:
-            if object_id in (d["matched_object"], d["id"]):
-                return np.array(d["bbox_min"]), np.array(d["bbox_max"])
+    detections = json.loads(det_path.read_text())["detections"] if det_path.exists() else []
+    if object_id == DETECTED:
+        if not detections:
+            raise ReconstructionError(f"`object: {DETECTED}` needs the map's detections, and {det_path} has none",
+                                      hint="run the map step first, or name the object")
+        return (np.min([d["bbox_min"] for d in detections], axis=0), np.max([d["bbox_max"] for d in detections], axis=0))
+    for d in detections:
+        if object_id in (d["matched_object"], d["id"]):
+            return np.array(d["bbox_min"]), np.array(d["bbox_max"])
     for obj in load_objects(objects) if objects is not None else []:
         if obj.id == object_id:
             pts = obj.to_world(np.array([p for s in obj.cp_sets.values() for p in s.values()]))
@@ -63,6 +72,8 @@ def run(source: Path, ws: Workspace, config: Config, *, objects: Path | None = N
     if dive is not None:
         objects, truth = dive.objects, dive.truth
     inputs = {"source": dive.log if dive is not None else source}
+    if rc.object and (ws.step_dir("map") / "detections.json").exists():
+        inputs["detections"] = ws.step_dir("map") / "detections.json"
     if truth is not None:
         inputs["truth"] = Path(truth) / "trajectory.csv"
 

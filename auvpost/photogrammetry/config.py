@@ -11,13 +11,15 @@ from auvpost.errors import check_options
 class ReconstructConfig:
     start: float | None = None  # s, header time: first image used (None: from the start)
     stop: float | None = None  # s: last image used
-    object: str | None = None  # keep the images that see this object (id in objects.yaml or a map detection)
+    object: str | None = None  # keep the images that see this object (id in objects.yaml or a map detection;
+    # "detected": every object the map found) and crop the model to it
     region_margin: float = 1.0  # m around the object's box for the image selection
     blur_ratio: float = 0.35  # drop an image whose sharpness (variance of the Laplacian) is below this × the median
     # of the 9 images around it in time
     empty_std: float = 4.0  # drop an image whose grey-level σ is below this (nothing in view)
     correct: bool = True  # grey-world + CLAHE for matching and texture
     clahe_clip: float = 2.0
+    sift_max_features: int = 8192  # SIFT features kept per image (the strongest)
     sequential_overlap: int = 10  # images matched with each of the next ones in time
     spatial_neighbors: int = 20  # images matched by navigation proximity (0: no spatial matching)
     spatial_max_distance: float = 6.0  # m between camera priors for spatial matching
@@ -53,7 +55,7 @@ class ReconstructConfig:
     crop_to_object: bool = True  # with `object`, keep the mesh within the object's box (+ region_margin)
 
     def __post_init__(self) -> None:
-        check_options(self, positive=("region_margin", "clahe_clip", "sequential_overlap", "spatial_max_distance",
+        check_options(self, positive=("region_margin", "clahe_clip", "sift_max_features", "sequential_overlap", "spatial_max_distance",
                                        "prior_sigma", "max_depth", "voxel", "tsdf_truncation", "tsdf_weight_threshold",
                                        "sgbm_disparities", "sgbm_block", "motion_gate", "sgbm_sigma_disparity",
                                        "target_triangles", "texture_size"),

@@ -114,6 +114,7 @@ def _run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_pri
         reader.camera_params = ",".join(str(v) for v in camera.params)
     extraction = pycolmap.FeatureExtractionOptions()
     extraction.num_threads = -1
+    extraction.sift.max_num_features = config.sift_max_features
     names = [f"left/{n}" for n in images.names] + ([f"right/{n}" for n in images.names] if images.stereo else [])
     t0 = time.perf_counter()
     pycolmap.extract_features(db, images.root, image_names=names, camera_mode=pycolmap.CameraMode.PER_FOLDER,

@@ -15,12 +15,11 @@ from auvpost.io.bag import DiveLog
 from auvpost.io.dive import DiveInput
 from auvpost.io.objects import load_objects
 from auvpost.io.workspace import StepResult, Workspace, write_json
-from auvpost.mapping.terrain import information_map
 from auvpost.planning.check import CheckReport, check_mission
 from auvpost.planning.config import PlanConfig
 from auvpost.planning.coverage import OccupiedVoxels, audit_object, dive_cameras
 from auvpost.planning.dubins import route
-from auvpost.planning.environment import Environment, workspace_map
+from auvpost.planning.environment import Environment, workspace_information, workspace_map
 from auvpost.planning.errors import PlanningError
 from auvpost.planning.mission import Action, Mission, MissionElement, Motion, load_mission, write_mission
 from auvpost.planning.photo import plan_photo
@@ -110,8 +109,7 @@ def run_photo(ws: Workspace, config: Config, *, object_id: str, gap: str | None 
         if gap is not None:
             g = _gap(ws, object_id, gap)
             bbox_min[:2], bbox_max[:2] = g["bbox_min"][:2], g["bbox_max"][:2]
-        sigma = json.loads((ws.step_dir("map") / "summary.json").read_text())["nav_sigma_m"]
-        info = information_map(env.ground, sigma)
+        info = workspace_information(ws)
         mission, stats = plan_photo(env, info, bbox_min=bbox_min, bbox_max=bbox_max, config=config.plan,
                                     object_id=object_id, frame=env.frame)
         _publish(out, mission, env, config.plan, {**stats, "object": object_id, "gap": gap})

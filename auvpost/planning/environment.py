@@ -3,10 +3,12 @@ elevation map (altitude) and the forbidden zones."""
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import tifffile
 import yaml
 from scipy.spatial import cKDTree
 from shapely import contains_xy
@@ -44,6 +46,18 @@ def workspace_map(workspace: Workspace) -> tuple[VoxelMap, str]:
         return load_map(path)
     except MappingError as err:
         raise PlanningError(str(err), hint=err.hint) from None
+
+
+def workspace_information(workspace: Workspace) -> Grid:
+    """The map step's information map (WS/map/information.tif, on the gridded elevation), placed by its summary."""
+    folder = workspace.step_dir("map")
+    try:
+        g = json.loads((folder / "summary.json").read_text())["elevation_grid"]
+        values = tifffile.imread(folder / "information.tif")[::-1].astype(float)  # files are north-up
+    except (OSError, KeyError, ValueError) as err:
+        raise PlanningError(f"cannot read the information map of {workspace.root}: {err}",
+                            hint="rebuild the map with `auvpost map --force`") from None
+    return Grid(values, g["x0"], g["y0"], g["resolution"])
 
 
 @dataclass

@@ -1,5 +1,7 @@
-"""`auvpost report WS...`: one self-contained HTML page (figures embedded as data URIs, no script, no network)
-and report.json with the same content; with several workspaces, a campaign table compares the dives first."""
+"""`auvpost report WS...`: one self-contained HTML page — figures embedded as data URIs, interactive 3D views drawn
+by plotly.js inlined once, nothing fetched — and report.json with the same content (JSON first, HTML from it);
+with several workspaces, a campaign table compares the dives first; with `pdf`, report.pdf printed from the page
+by headless Chromium."""
 
 from __future__ import annotations
 
@@ -7,6 +9,9 @@ import base64
 import csv
 import html
 import json
+import shutil
+import subprocess
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -14,8 +19,9 @@ import tifffile
 import yaml
 
 from auvpost.config import as_dict
+from auvpost.io.exports import hillshade
 from auvpost.io.workspace import MARKER, StepResult, Workspace, write_json, write_text
-from auvpost.report import figures
+from auvpost.report import figures, views
 from auvpost.report.config import ReportConfig
 from auvpost.report.errors import ReportError
 
@@ -116,7 +122,9 @@ def dive_section(ws: Workspace, cfg: ReportConfig) -> dict:
         rows, cols = g["shape"]
         extent = (g["x0"], g["x0"] + cols * g["resolution"], g["y0"], g["y0"] + rows * g["resolution"])
         map_dir = ws.step_dir("map")
-        section["figures"]["elevation"] = figures.grid(_grid(map_dir / "elevation.tif"), extent, "elevation", "z (m)", detections, cfg.dpi)
+        elevation = _grid(map_dir / "elevation.tif")
+        section["figures"]["elevation"] = figures.grid(elevation, extent, "elevation (gridded from the soundings, hillshade)",
+                                                       "z (m)", detections, cfg.dpi, hillshade(elevation, g["resolution"]))
         section["figures"]["information"] = figures.grid(_grid(map_dir / "information.tif"), extent, "information I = B * G",
                                                          "I", detections, cfg.dpi)
         section["figures"]["occupancy slices"] = figures.occupancy_slices(_slices(map_dir, summary, cfg.occupancy_slices), cfg.dpi)
@@ -148,17 +156,57 @@ def dive_section(ws: Workspace, cfg: ReportConfig) -> dict:
                                                         {n: p["path"] for n, p in plans.items()}, detections, cfg.dpi)
     if section["timings"]:
         section["figures"]["timings"] = figures.timings(section["timings"], cfg.dpi)
+    section["views"] = _views(ws, cfg, detections, plans)
     return section
 
 
-def _img(png: bytes, alt: str) -> str:
-    return f'<figure><img alt="{html.escape(alt)}" src="data:image/png;base64,{base64.b64encode(png).decode()}"><figcaption>{html.escape(alt)}</figcaption></figure>'
+def _track(path: Path, count: int) -> np.ndarray | None:
+    """x, y, z of a CSV track (t, x, y, z, …), decimated."""
+    if not path.exists():
+        return None
+    return views.decimate(np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)[:, 1:4], count)
+
+
+def _views(ws: Workspace, cfg: ReportConfig, detections: list[dict], plans: dict[str, dict]) -> dict[str, dict]:
+    """The 3D views of a dive: the model (reconstruct/model.ply) and the scene (occupied voxels, the navigation
+    and true tracks, the plans, the detections' boxes); each as a plotly figure and a still PNG."""
+    out = {}
+    model_path = ws.step_dir("reconstruct") / "model.ply"
+    if ws.marker("reconstruct") and model_path.exists():
+        mesh = views.load_mesh(model_path, cfg.view_triangles)
+        out["3D model"] = {"figure": views.model_figure(mesh, "3D model (reconstruct/model.glb)"),
+                           "still": views.model_still(mesh, cfg.dpi)}
+    data = views.SceneData(nav=_track(ws.step_dir("ingest") / "navigation.csv", cfg.view_track_points),
+                           truth=_track(ws.step_dir("ingest") / "truth.csv", cfg.view_track_points),
+                           plans={n: views.decimate(p["path"], cfg.view_track_points) for n, p in plans.items()},
+                           boxes=[(d.get("matched_object") or d["id"], np.array(d["bbox_min"]), np.array(d["bbox_max"]))
+                                  for d in detections])
+    occupied = ws.step_dir("map") / "occupied.ply"
+    if ws.marker("map") and occupied.exists():
+        import open3d as o3d
+        data.voxels = views.decimate(np.asarray(o3d.io.read_point_cloud(str(occupied)).points), cfg.view_voxels)
+    if data.voxels is not None or data.nav is not None:
+        out["3D scene"] = {"figure": views.scene_figure(data, "the map's occupied voxels, tracks, plans and objects"),
+                           "still": views.scene_still(data, cfg.dpi)}
+    return out
+
+
+def _img(png: bytes, alt: str, css: str = "") -> str:
+    cls = f' class="{css}"' if css else ""
+    return (f'<figure{cls}><img alt="{html.escape(alt)}" src="data:image/png;base64,{base64.b64encode(png).decode()}">'
+            f'<figcaption>{html.escape(alt)}</figcaption></figure>')
 
 
 def _table(header: list[str], rows: list[list[object]]) -> str:
+    """A table in a box that scrolls sideways when it is wider than the page (the page itself never does)."""
     head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
     body = "".join("<tr>" + "".join(f"<td>{html.escape(_fmt(v))}</td>" for v in r) + "</tr>" for r in rows)
-    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+    return f'<div class="wide"><table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table></div>'
+
+
+def _fields(values: dict) -> str:
+    """A record as a two-column table (one row per field): long field names stay readable at any width."""
+    return _table(["", "value"], [[k, v] for k, v in values.items()])
 
 
 def _fmt(v: object) -> str:
@@ -169,55 +217,105 @@ def _fmt(v: object) -> str:
     return "—" if v is None else str(v)
 
 
-CSS = """body{font-family:sans-serif;margin:2em auto;max-width:1100px;color:#222}h1{border-bottom:2px solid #246}
-table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:3px 8px;font-size:90%}
-th{background:#eef}figure{display:inline-block;margin:0.5em}img{max-width:1000px}figcaption{font-size:85%;color:#555}"""
+# On screen the 3D views are interactive and their stills hidden; in print (and the PDF) the reverse, and every
+# part of a dive starts a page.
+CSS = """body{font-family:sans-serif;margin:2em auto;max-width:1100px;padding:0 1em;color:#222}h1{border-bottom:2px solid #246}
+.wide{max-width:100%;overflow-x:auto}table{border-collapse:collapse;margin:1em 0}
+td,th{border:1px solid #bbb;padding:3px 8px;font-size:90%}th{background:#eef}
+figure{display:inline-block;margin:0.5em;max-width:100%}figure img{max-width:100%;height:auto}
+figcaption{font-size:85%;color:#555}.view{width:100%;max-width:100%}.still{display:none}
+@media print{body{max-width:none;margin:0}.view{display:none}.still{display:block}section.part{break-before:page}
+h1+section.part{break-before:auto}
+.wide{overflow:visible}table{font-size:80%}}"""
+
+FIGURE_PARTS = {"trajectory": "Navigation", "navigation error": "Navigation", "elevation": "Map", "information": "Map",
+                "occupancy slices": "Map", "navigation audit (stereo referencing)": "Navigation audit",
+                "plans": "Plans for the next dive", "timings": "Timings"}
+
+
+def _dive_parts(s: dict, index: int) -> dict[str, list[str]]:
+    """The parts of a dive's section, in reading order, each a list of HTML pieces."""
+    parts: dict[str, list[str]] = {k: [] for k in ("Dive", "Navigation", "Map", "3D scene", "Navigation audit",
+                                                   "3D model", "Coverage audit", "Plans for the next dive", "Timings")}
+    if "dive" in s:
+        parts["Dive"].append(_table(["log", "duration s", "messages"], [[s["dive"]["path"], s["dive"]["duration_s"], s["dive"]["messages"]]]))
+        parts["Dive"].append(_table(["topic", "type", "count", "rate Hz", "role"],
+                                    [[t["topic"], t["type"], t["count"], t["rate_hz"], t["role"]] for t in s["topics"]]))
+    if "nav_error_vs_truth_m" in s:
+        e = s["nav_error_vs_truth_m"]
+        parts["Navigation"].append(_table(["navigation error vs truth", "median m", "p95 m", "max m"],
+                                          [["horizontal", e["median"], e["p95"], e["max"]]]))
+    if "map" in s:
+        parts["Map"].append(_fields(s["map"]))
+        parts["Map"].append(_table(["detection", "centroid", "height m", "area m²", "score", "matched object"],
+                                   [[d["id"], d["centroid"], d["height"], d["area"], d["score"], d["matched_object"]]
+                                    for d in s["detections"]]))
+    for name, png in s["figures"].items():
+        parts[FIGURE_PARTS.get(name, "Map")].append(_img(png, name))
+    for k, (name, view) in enumerate(s["views"].items()):  # each view in the part of its name
+        parts[name].append(f'<div class="view">{views.figure_html(view["figure"], f"view-{index}-{k}")}</div>'
+                                 + _img(view["still"], name, "still"))
+    if "audit" in s:
+        parts["Navigation audit"].insert(0, _fields(s["audit"]) + _table(["error", "median", "p95", "max"],
+                                                  [[k, e["median"], e["p95"], e["max"]] for k, e in s["audit_errors"].items()]))
+    if "model" in s:
+        parts["3D model"].insert(0, "<p>reconstruct/model.glb (glTF, textured), model.obj, model.ply</p>"
+                                 + _fields(s["model"]))
+    if "coverage" in s:
+        parts["Coverage audit"].append(_table(
+            ["object", "surface m²", "images", "camera seen", "≥ min views", "sonar confirmed", "gaps", "largest gap m²"],
+            [[oid, c["surface_area_m2"], c["images"], c["camera_seen"], c["camera_seen_min_views"], c["sonar_confirmed"],
+              c["gaps"], c["largest_gap_m2"]] for oid, c in s["coverage"].items()]))
+    if "plans" in s:
+        parts["Plans for the next dive"].insert(0, _table(
+            ["plan", *PLAN_KEYS, "check"],
+            [[name, *[p[k] for k in PLAN_KEYS], "ok" if p["check_ok"] else "FAILED"] for name, p in s["plans"].items()]))
+    if s["timings"]:
+        parts["Timings"].insert(0, _table(["step", "seconds"], [[k, v] for k, v in s["timings"].items()]))
+    return {k: v for k, v in parts.items() if v}
 
 
 def render_html(sections: list[dict]) -> str:
-    parts = [f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>auvpost report</title><style>{CSS}</style></head><body>",
-             "<h1>auvpost report</h1>"]
+    head = (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><meta name='viewport' "
+            f"content='width=device-width, initial-scale=1'><title>auvpost report</title><style>{CSS}</style>")
+    if any(s["views"] for s in sections):
+        head += views.plotly_script()
+    parts = [head + "</head><body>", "<h1>auvpost report</h1>"]
     if len(sections) > 1:
-        parts.append("<h2>Campaign</h2>")
+        parts.append("<section class='campaign'><h2>Campaign</h2>")
         parts.append(_table(["dive", "duration s", "rays", "detections", "matched", "nav σ m"], [
             [s["name"], s.get("dive", {}).get("duration_s"), s.get("map", {}).get("rays_integrated"),
              len(s.get("detections", [])), [d["matched_object"] for d in s.get("detections", [])],
              s.get("map", {}).get("nav_sigma_m")] for s in sections]))
-    for s in sections:
-        parts.append(f"<h2>Dive {html.escape(s['name'])}</h2>")
-        if "dive" in s:
-            parts.append(_table(["log", "duration s", "messages"], [[s["dive"]["path"], s["dive"]["duration_s"], s["dive"]["messages"]]]))
-            parts.append(_table(["topic", "type", "count", "rate Hz", "role"],
-                                [[t["topic"], t["type"], t["count"], t["rate_hz"], t["role"]] for t in s["topics"]]))
-        if "nav_error_vs_truth_m" in s:
-            e = s["nav_error_vs_truth_m"]
-            parts.append(_table(["navigation error vs truth", "median m", "p95 m", "max m"], [["horizontal", e["median"], e["p95"], e["max"]]]))
-        if "map" in s:
-            parts.append("<h3>Map</h3>" + _table(list(s["map"]), [list(s["map"].values())]))
-            parts.append(_table(["detection", "centroid", "height m", "area m²", "score", "matched object"],
-                                [[d["id"], d["centroid"], d["height"], d["area"], d["score"], d["matched_object"]]
-                                 for d in s["detections"]]))
-        parts += [_img(png, name) for name, png in s["figures"].items()]
-        if "audit" in s:
-            parts.append("<h3>Navigation audit (stereo referencing to the CP models)</h3>"
-                         + _table(list(s["audit"]), [list(s["audit"].values())])
-                         + _table(["error", "median", "p95", "max"],
-                                  [[k, e["median"], e["p95"], e["max"]] for k, e in s["audit_errors"].items()]))
-        if "model" in s:
-            parts.append("<h3>3D model (reconstruct/model.glb)</h3>" + _table(list(s["model"]), [list(s["model"].values())]))
-        if "coverage" in s:
-            parts.append("<h3>Coverage audit</h3>" + _table(
-                ["object", "surface m²", "images", "camera seen", "≥ min views", "sonar confirmed", "gaps", "largest gap m²"],
-                [[oid, c["surface_area_m2"], c["images"], c["camera_seen"], c["camera_seen_min_views"], c["sonar_confirmed"],
-                  c["gaps"], c["largest_gap_m2"]] for oid, c in s["coverage"].items()]))
-        if "plans" in s:
-            parts.append("<h3>Plans for the next dive</h3>" + _table(
-                ["plan", *PLAN_KEYS, "check"],
-                [[name, *[p[k] for k in PLAN_KEYS], "ok" if p["check_ok"] else "FAILED"] for name, p in s["plans"].items()]))
-        if s["timings"]:
-            parts.append(_table(["step", "seconds"], [[k, v] for k, v in s["timings"].items()]))
+        parts.append("</section>")
+    for index, s in enumerate(sections):
+        for k, (title, body) in enumerate(_dive_parts(s, index).items()):
+            heading = f"<h2>Dive {html.escape(s['name'])}</h2>" if k == 0 else ""
+            parts.append(f"<section class='part'>{heading}<h3>{html.escape(title)}</h3>{''.join(body)}</section>")
     parts.append("</body></html>")
     return "\n".join(parts)
+
+
+CHROMIUM = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable")
+PDF_TIMEOUT_S = 300
+
+
+def print_pdf(page: Path, pdf: Path) -> None:
+    """Print an HTML page to PDF with headless Chromium (A4, the print styles: stills, a page per part)."""
+    binary = next((b for b in map(shutil.which, CHROMIUM) if b), None)
+    if binary is None:
+        raise ReportError("--pdf needs Chromium, which is not installed", hint="install it (apt-get install chromium) or leave out --pdf")
+    with tempfile.TemporaryDirectory(prefix="auvpost-chromium-") as profile:
+        cmd = [binary, "--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-background-networking",
+               "--disable-component-update", "--disable-sync", "--no-pdf-header-footer", f"--user-data-dir={profile}",
+               f"--print-to-pdf={pdf}", page.resolve().as_uri()]
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=PDF_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            raise ReportError(f"Chromium did not print {page} within {PDF_TIMEOUT_S} s", hint="leave out --pdf") from None
+    if proc.returncode != 0 or not pdf.exists() or pdf.stat().st_size == 0:
+        last = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+        raise ReportError(f"Chromium could not print {page} to PDF: {last}", hint="leave out --pdf")
 
 
 def run(workspaces: list[Workspace], target: Workspace, cfg: ReportConfig, *, force: bool = False) -> StepResult:
@@ -231,8 +329,11 @@ def run(workspaces: list[Workspace], target: Workspace, cfg: ReportConfig, *, fo
     def build(out: Path) -> None:
         sections = [dive_section(ws, cfg) for ws in workspaces]
         write_text(out / "report.html", render_html(sections))
+        if cfg.pdf:
+            print_pdf(out / "report.html", out / "report.pdf")
         for s in sections:
             s["figures"] = {k: base64.b64encode(v).decode() for k, v in s["figures"].items()}
+            s["views"] = {k: {"still": base64.b64encode(v["still"]).decode()} for k, v in s["views"].items()}
         write_json(out / "report.json", {"dives": sections})
 
     return target.run_step(STEP, inputs=inputs, config={"report": as_dict(cfg)},

@@ -65,11 +65,18 @@ def referencing(t: np.ndarray, nav_error: np.ndarray, sigma: np.ndarray, truth_e
 
 
 def grid(values: np.ndarray, extent: tuple[float, float, float, float], title: str, unit: str, detections: list[dict],
-         dpi: int) -> bytes:
-    """A raster (row 0 south) with the detections boxed."""
+         dpi: int, shade: np.ndarray | None = None) -> bytes:
+    """A raster (row 0 south) with the detections boxed; with a hillshade, its colours shaded by it (relief)."""
     fig, ax = plt.subplots(figsize=(7, 6))
-    im = ax.imshow(values, origin="lower", extent=extent, cmap="viridis")
-    fig.colorbar(im, ax=ax, label=unit, shrink=0.8)
+    valid = np.isfinite(values)
+    lo, hi = np.percentile(values[valid], [1, 99]) if valid.any() else (0.0, 1.0)
+    mappable = matplotlib.cm.ScalarMappable(matplotlib.colors.Normalize(lo, hi), "viridis")
+    rgba = mappable.to_rgba(np.where(valid, values, lo))
+    if shade is not None:
+        rgba[..., :3] *= (0.35 + 0.65 * np.nan_to_num(shade))[..., None]
+    rgba[..., 3] = valid
+    ax.imshow(rgba, origin="lower", extent=extent, interpolation="nearest")
+    fig.colorbar(mappable, ax=ax, label=unit, shrink=0.8)
     for d in detections:
         (x0, y0), (x1, y1) = d["bbox_min"][:2], d["bbox_max"][:2]
         ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ec="red", lw=1.5))

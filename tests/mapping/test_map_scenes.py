@@ -8,6 +8,7 @@ import numpy as np
 import open3d as o3d
 import pytest
 import tifffile
+from scipy import ndimage
 
 from tests.helpers import run_cli
 
@@ -69,3 +70,40 @@ def test_rerun_skips_and_force_redoes(survey_dives, tmp_path):
     assert (tmp_path / "map" / ".done.json").read_text() != marker  # rebuilt: a new finish time
     before = (tmp_path / "map" / "detections.json").read_text()
     assert json.loads(before)["detections"]  # still finds the object at 0.25 m
+
+
+def _truth_top(dive, xs, ys):
+    """The truth scene's highest surface above each (x, y), by casting rays straight down."""
+    mesh = o3d.t.geometry.TriangleMesh.from_legacy(o3d.io.read_triangle_mesh(str(dive / "truth" / "scene.ply")))
+    ray = o3d.t.geometry.RaycastingScene()
+    ray.add_triangles(mesh)
+    rays = np.stack([xs, ys, np.full_like(xs, 100.0), np.zeros_like(xs), np.zeros_like(xs), -np.ones_like(xs)], 1)
+    hit = ray.cast_rays(o3d.core.Tensor(rays.astype(np.float32)))["t_hit"].numpy()
+    return 100.0 - hit
+
+
+@pytest.mark.parametrize("scene", ["manifold", "flat", "breakwater"])
+def test_gridded_elevation_fills_the_footprint_and_follows_the_seabed(mapped, scene):
+    dive, m = mapped[scene]
+    g = json.loads((m / "summary.json").read_text())["elevation_grid"]
+    res, radius = g["resolution"], g["fill_radius_m"]
+    assert res * np.sqrt(2) <= radius <= 1.0  # the spacing of the beams and pings at this survey's altitude and speed
+    elevation = tifffile.imread(m / "elevation.tif")[::-1]
+    coverage = tifffile.imread(m / "coverage.tif")[::-1]
+    assert elevation.shape == coverage.shape == tuple(g["shape"])
+    sounded, filled = coverage == 1, coverage == 2
+    assert np.isfinite(elevation[sounded | filled]).all() and np.isnan(elevation[coverage == 0]).all()
+    footprint = ndimage.binary_fill_holes(sounded | filled)
+    empty = footprint & ~(sounded | filled)
+    # an empty cell inside the surveyed footprint is a hole wider than the radius: none within reach of a sounding
+    reach = ndimage.distance_transform_edt(~sounded) * res
+    assert (reach[empty] > radius - 1e-6).all()
+    assert empty.sum() <= 0.01 * footprint.sum()
+    assert filled.sum() >= 0.2 * sounded.sum()  # the stripes between beams and pings are filled
+    rows, cols = np.nonzero(sounded | filled)
+    xs, ys = g["x0"] + (cols + 0.5) * res, g["y0"] + (rows + 0.5) * res
+    error = elevation[rows, cols] - _truth_top(dive, xs, ys)
+    z = np.nan_to_num(elevation, nan=-1e3)
+    flat = ((ndimage.maximum_filter(z, 5) - ndimage.minimum_filter(z, 5)) < 0.15)[rows, cols]
+    for kind in (sounded, filled):  # on the seabed, away from the structures' edges, within a few range σ
+        assert np.median(np.abs(error[kind[rows, cols] & flat])) < 0.03, scene

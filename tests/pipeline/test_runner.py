@@ -10,6 +10,7 @@ import sys
 import time
 
 import pytest
+import yaml
 
 from tests.conftest import REPO, SAMPLE
 from tests.helpers import assert_clean_error, run_cli, workspace_outputs as outputs
@@ -45,7 +46,11 @@ def test_unreachable_scheduler(tmp_path):
 
 
 def test_sample_pipeline_skips_forces_and_restarts_from_a_stage(tmp_path):
-    pipe = REPO / "pipelines" / "inspection.yaml"
+    # the inspection chain without its model (tests/report runs all of it once): the runner's behaviour, in seconds
+    spec = yaml.safe_load((REPO / "pipelines" / "inspection.yaml").read_text())
+    spec["stages"] = [s for s in spec["stages"] if s["type"] != "reconstruct"]
+    pipe = tmp_path / "inspection_without_model.yaml"
+    pipe.write_text(yaml.safe_dump(spec))
     first = run_cli("run", pipe, SAMPLE, "--out", tmp_path)
     assert first.exit_code == 0, first.stderr
     summary = json.loads((tmp_path / "run_summary.json").read_text())

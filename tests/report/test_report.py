@@ -5,51 +5,83 @@ from __future__ import annotations
 import base64
 import json
 import re
-import shutil
 import subprocess
 
 import cv2
+import pytest
 
 from tests.conftest import REPO, SAMPLE
 from tests.helpers import assert_clean_error, run_cli
+from tests.report.browser import check_page, region_std, static_html
 
-CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                  "--enable-logging=stderr", "--v=0"]
+WINDOW = (158.0, 171.0)  # s (header time): a part of the photo passes over the manifold, for the model
 
-
-def _screenshot(page, tmp_path):
-    chromium = shutil.which("chromium")
-    assert chromium, "chromium is installed by the set-up (make test)"
-    shot = tmp_path / "shot.png"
-    proc = subprocess.run([chromium, *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'profile'}", f"--screenshot={shot}",
-                           "--window-size=1200,1600", page.as_uri()], capture_output=True, text=True, timeout=120)
-    return proc, cv2.imread(str(shot))
+def _pdf_pages(pdf):
+    info = subprocess.run(["pdfinfo", str(pdf)], capture_output=True, text=True, check=True).stdout
+    return int(re.search(r"^Pages:\s+(\d+)", info, re.M).group(1))
 
 
-def test_inspection_report_opens_offline_and_is_not_blank(tmp_path):
-    result = run_cli("run", REPO / "pipelines" / "inspection.yaml", SAMPLE, "--out", tmp_path / "runs")
+@pytest.fixture(scope="module")
+def inspection(tmp_path_factory):
+    """The main job on the sample dive, its reconstruct on a shortened window of the photo passes."""
+    out = tmp_path_factory.mktemp("inspection")
+    result = run_cli("run", REPO / "pipelines" / "inspection.yaml", SAMPLE, "--out", out / "runs",
+                     "--set", f"reconstruct.start={WINDOW[0]}", "--set", f"reconstruct.stop={WINDOW[1]}")
     assert result.exit_code == 0, result.stderr
-    page = tmp_path / "runs" / "manifold" / "report" / "report.html"
+    return result, out / "runs" / "manifold"
+
+
+def test_the_main_job_makes_the_model_and_the_report_shows_it(inspection):
+    result, ws = inspection
+    page = ws / "report" / "report.html"
     assert result.stdout.strip().splitlines()[-1] == f"report: {page}"
-    text = page.read_text()
-    assert not re.search(r"""(src|href)=["']?(https?:)?//""", text)  # nothing fetched: it works offline
-    assert "<script" not in text
-    proc, img = _screenshot(page, tmp_path)
-    assert proc.returncode == 0, proc.stderr
-    console = [line for line in proc.stderr.splitlines() if "CONSOLE" in line or "Uncaught" in line or "Failed to load" in line]
-    assert console == []
-    assert img is not None and img.shape[:2] == (1600, 1200)
-    assert img.std() > 20 and (img < 128).mean() > 0.01  # text and figures, not a blank page
+    assert (ws / "reconstruct" / "model.glb").stat().st_size > 10_000
     report = json.loads((page.parent / "report.json").read_text())
     (dive,) = report["dives"]
     assert {"trajectory", "elevation", "information", "occupancy slices", "timings", "navigation error", "plans"} <= set(dive["figures"])
+    assert set(dive["views"]) == {"3D model", "3D scene"}
     assert 0 < dive["coverage"]["manifold_1"]["camera_seen"] <= 1 and dive["plans"]["photo_manifold_1"]["check_ok"]
-    assert "Coverage audit" in text and "Plans for the next dive" in text
+    metrics = json.loads((ws / "reconstruct" / "metrics.json").read_text())
+    assert dive["model"]["F@0.05 m"] == metrics["fscore"]["0.05"] > 0.5  # the window's model, scored on the truth
+    text = page.read_text()
+    assert "Coverage audit" in text and "Plans for the next dive" in text and "3D model" in text
+    assert f"{metrics['fscore']['0.05']:.3f}" in text
     png = base64.b64decode(dive["figures"]["elevation"])
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
     assert [d["matched_object"] for d in dive["detections"]] == ["manifold_1"]
     assert dive["nav_error_vs_truth_m"]["median"] < 0.5
+
+
+def test_report_opens_offline_with_live_3d_views_and_no_sideways_scroll(inspection, tmp_path):
+    _, ws = inspection
+    page = ws / "report" / "report.html"
+    text = page.read_text()
+    assert not re.search(r"""(src|href)=["']?(https?:)?//""", static_html(text))  # nothing fetched: it works offline
+    for width in (1280, 1920):
+        check = check_page(page, tmp_path, width)
+        assert check.errors == [], check.errors
+        assert check.scroll_width <= check.client_width, (width, check.scroll_width)  # no horizontal scrollbar
+        assert len(check.views) == 2 and len(check.canvases) >= 2
+        img = check.screenshot
+        assert img is not None and img.shape[1] == width
+        for box in check.views:  # every 3D view drew something: not a blank canvas
+            assert region_std(img, box) > 10, (width, box)
+        assert img.std() > 20 and (img < 128).mean() > 0.01  # text and figures, not a blank page
+
+
+def test_pdf_has_a_page_per_part_and_a_non_blank_first_page(inspection, tmp_path):
+    _, ws = inspection
+    result = run_cli("report", ws, "--out", tmp_path / "printed", "--pdf")
+    assert result.exit_code == 0, result.stderr
+    folder = tmp_path / "printed" / "report"
+    pdf = folder / "report.pdf"
+    assert pdf.read_bytes()[:5] == b"%PDF-"
+    parts = (folder / "report.html").read_text().count("<section class='part'>")
+    assert parts >= 8 and _pdf_pages(pdf) >= parts
+    subprocess.run(["pdftoppm", "-png", "-r", "50", "-f", "1", "-l", "1", str(pdf), str(tmp_path / "first")], check=True)
+    (first,) = tmp_path.glob("first*.png")
+    img = cv2.imread(str(first), cv2.IMREAD_GRAYSCALE)
+    assert img.std() > 3 and (img < 128).mean() > 0.002  # text on the page (a blank one: σ = 0)
 
 
 def test_campaign_report_compares_dives(tmp_path, survey_dives):
@@ -66,3 +98,10 @@ def test_campaign_report_compares_dives(tmp_path, survey_dives):
     empty = tmp_path / "empty"
     empty.mkdir()
     assert_clean_error(run_cli("report", empty, "--out", tmp_path / "x"), "nothing to report")
+
+
+def test_pdf_without_chromium_is_a_clear_error_and_writes_nothing(survey_dives, tmp_path, monkeypatch):
+    assert run_cli("map", survey_dives["flat"], "--out", tmp_path / "ws", "--resolution", "0.25").exit_code == 0
+    monkeypatch.setattr("auvpost.report.action.shutil.which", lambda name: None)
+    assert_clean_error(run_cli("report", tmp_path / "ws", "--out", tmp_path / "printed", "--pdf"), "needs Chromium")
+    assert not (tmp_path / "printed" / "report").exists()
