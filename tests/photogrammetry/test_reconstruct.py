@@ -17,7 +17,7 @@ from auvpost.io.bag import DiveLog
 from tests.conftest import SAMPLE
 from tests.helpers import assert_clean_error, run_cli
 
-FAST = {"reconstruct": {"spatial_neighbors": 10, "target_triangles": 40000, "texture_size": 1024}}
+FAST = {"reconstruct": {"sift_max_features": 2048, "spatial_neighbors": 10, "target_triangles": 40000, "texture_size": 1024}}
 
 
 @pytest.fixture(scope="module")
