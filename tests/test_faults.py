@@ -115,8 +115,10 @@ def test_killed_reconstruct_leaves_nothing_half_written(tmp_path):
     """SfM (multi-threaded COLMAP) does not repeat its poses to the bit, so the rerun is compared by its file set and
     its registration, not byte for byte; the visible files are whole (the step appears at once, by a rename)."""
     fast = tmp_path / "fast.yaml"
-    fast.write_text(yaml.safe_dump({"reconstruct": {"spatial_neighbors": 10, "target_triangles": 20000,
-                                                    "texture_size": 512}}))
+    # the step's atomicity, not its accuracy: the cheapest settings that still run every stage (SfM, dense, texture)
+    fast.write_text(yaml.safe_dump({"reconstruct": {"sift_max_features": 1024, "spatial_neighbors": 10,
+                                                    "motion_stereo": False, "right_depth": False,
+                                                    "target_triangles": 20000, "texture_size": 512}}))
     command = _command("reconstruct", SAMPLE, "--start", "150", "--stop", "154", "--config", fast)
 
     def delivered(ws: Path) -> set[str]:

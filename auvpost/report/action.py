@@ -156,7 +156,7 @@ def dive_section(ws: Workspace, cfg: ReportConfig) -> dict:
                                                         {n: p["path"] for n, p in plans.items()}, detections, cfg.dpi)
     if section["timings"]:
         section["figures"]["timings"] = figures.timings(section["timings"], cfg.dpi)
-    section["views"] = _views(ws, cfg, detections, plans)
+    section["views"] = _views(ws, cfg, detections, plans) if cfg.views else {}
     return section
 
 

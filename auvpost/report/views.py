@@ -83,8 +83,9 @@ def _layout(title: str) -> go.Layout:
 
 
 def model_figure(mesh: Mesh, title: str) -> go.Figure:
-    v, t = mesh.vertices, mesh.triangles
-    colours = [f"rgb({r},{g},{b})" for r, g, b in (mesh.colours * 255).round().astype(int)]
+    v, t = mesh.vertices.astype(np.float32), mesh.triangles.astype(np.int32)  # float32: sub-mm within 10 km of the
+    # local frame's origin, and half the bytes of float64
+    colours = [f"#{r:02x}{g:02x}{b:02x}" for r, g, b in (mesh.colours * 255).round().astype(int)]
     trace = go.Mesh3d(x=v[:, 0], y=v[:, 1], z=v[:, 2], i=t[:, 0], j=t[:, 1], k=t[:, 2], vertexcolor=colours,
                       flatshading=False, lighting=dict(ambient=0.8, diffuse=0.3, specular=0.05), hoverinfo="skip",
                       name="model")
@@ -94,7 +95,7 @@ def model_figure(mesh: Mesh, title: str) -> go.Figure:
 def scene_figure(data: SceneData, title: str) -> go.Figure:
     traces = []
     if data.voxels is not None and len(data.voxels):
-        v = data.voxels
+        v = data.voxels.astype(np.float32)
         traces.append(go.Scatter3d(x=v[:, 0], y=v[:, 1], z=v[:, 2], mode="markers", name="occupied voxels",
                                    marker=dict(size=1.5, color=v[:, 2], colorscale="Viridis", opacity=0.8),
                                    hoverinfo="skip"))

@@ -49,6 +49,7 @@ def test_sample_pipeline_skips_forces_and_restarts_from_a_stage(tmp_path):
     # the inspection chain without its model (tests/report runs all of it once): the runner's behaviour, in seconds
     spec = yaml.safe_load((REPO / "pipelines" / "inspection.yaml").read_text())
     spec["stages"] = [s for s in spec["stages"] if s["type"] != "reconstruct"]
+    next(s for s in spec["stages"] if s["type"] == "report")["options"] = {"views": False}  # figures: seconds, not tens
     pipe = tmp_path / "inspection_without_model.yaml"
     pipe.write_text(yaml.safe_dump(spec))
     first = run_cli("run", pipe, SAMPLE, "--out", tmp_path)
