@@ -216,8 +216,8 @@ def canonical_order(mesh: o3d.geometry.TriangleMesh) -> o3d.geometry.TriangleMes
     triangles = np.take_along_axis(triangles, (first + np.arange(3)) % 3, axis=1)
     triangles = triangles[np.lexsort(triangles.T[::-1])]
     out = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(vertices[order]), o3d.utility.Vector3iVector(triangles))
-    if mesh.has_vertex_colors():
-        out.vertex_colors = o3d.utility.Vector3dVector(np.asarray(mesh.vertex_colors)[order])
+    if mesh.has_vertex_colors():  # the TSDF's interpolated colours overshoot [0, 1] a little at sharp edges
+        out.vertex_colors = o3d.utility.Vector3dVector(np.clip(np.asarray(mesh.vertex_colors)[order], 0.0, 1.0))
     return out
 
 
