@@ -110,3 +110,26 @@ def mbes_world_points(dive: Path, *, every: int = 1) -> tuple[np.ndarray, np.nda
             pts.append(org + np.einsum("nij,nj->ni", r_wb, d) * ping.ranges[ping.valid][ok, None])
             ranges.append(ping.ranges[ping.valid][ok])
     return np.concatenate(pts), np.concatenate(ranges)
+
+
+def write_sonar_image_log(path: Path, *, bins: np.ndarray, pixels: np.ndarray | None = None, dtype: int = 0,
+                          beams: int = 8) -> Path:
+    """A forward-looking imaging sonar ("fls", looking along +z) on a vehicle moving east at 1 m/s: one
+    ProjectedSonarImage at t = 1 s whose image is pixels (bins × beams, of SonarImageData dtype) or the encoder's
+    echo at 5 m; bins are its range bins (m)."""
+    with LogWriter(path, LogFormat.MCAP) as w:
+        w.write("/tf_static", "tf2_msgs/msg/TFMessage", 0.0, encode.tf_message(
+            w, [Transform("base_link", "fls", np.zeros(3), np.array([0.0, 0, 0, 1]))], 0.0))
+        for i in range(20):
+            t = i * 0.1
+            s = NavSample(t, np.array([t, 0.0, 0.0]), matrix_to_quat(np.eye(3)), np.eye(6) * 0.04, "map")
+            w.write("/nav/odometry", "nav_msgs/msg/Odometry", t, encode.navigation(w, s, "nav_msgs/msg/Odometry"))
+        beams = pixels.shape[1] if pixels is not None else beams
+        ping = SonarPing(1.0, "fls", np.tile([0.0, 0.0, 1.0], (beams, 1)), np.full(beams, 5.0), np.ones(beams),
+                         np.ones(beams, bool), np.zeros(beams), np.zeros(beams), 100.0)
+        msg = encode.projected_sonar_image(w, ping)
+        msg.ranges = np.asarray(bins, np.float32)
+        if pixels is not None:
+            msg.image.dtype, msg.image.data = dtype, np.frombuffer(pixels.tobytes(), np.uint8)
+        w.write("/fls/image", "marine_acoustic_msgs/msg/ProjectedSonarImage", 1.0, msg)
+    return path

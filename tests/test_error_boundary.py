@@ -11,13 +11,9 @@ import numpy as np
 import yaml
 
 from auvpost.cli import main as cli
-from auvpost.io import encode
-from auvpost.io.records import NavSample, SonarPing, Transform
-from auvpost.io.writer import LogFormat, LogWriter
-from auvpost.geometry import matrix_to_quat
 from auvpost.pipeline import stages
 from tests.conftest import REPO, SAMPLE
-from tests.helpers import assert_clean_error, run_cli, write_survey_log
+from tests.helpers import assert_clean_error, run_cli, write_sonar_image_log, write_survey_log
 
 
 def _objects(tmp_path: Path, change) -> Path:
@@ -61,21 +57,8 @@ def test_tour_object_with_nothing_to_visit(tmp_path):
 
 
 def test_sonar_image_with_no_range_bins(tmp_path):
-    log = tmp_path / "fls.mcap"
-    with LogWriter(log, LogFormat.MCAP) as w:
-        w.write("/tf_static", "tf2_msgs/msg/TFMessage", 0.0, encode.tf_message(
-            w, [Transform("base_link", "sonar", np.zeros(3), np.array([0.0, 0, 0, 1]))], 0.0))
-        for i in range(20):
-            t = i * 0.1
-            s = NavSample(t, np.array([t, 0.0, 0.0]), matrix_to_quat(np.eye(3)), np.eye(6) * 0.04, "map")
-            w.write("/nav/odometry", "nav_msgs/msg/Odometry", t, encode.navigation(w, s, "nav_msgs/msg/Odometry"))
-        beams = 8
-        ping = SonarPing(1.0, "sonar", np.tile([0.0, 0.0, 1.0], (beams, 1)), np.full(beams, 5.0), np.ones(beams),
-                         np.ones(beams, bool), np.zeros(beams), np.zeros(beams), 100.0)
-        msg = encode.projected_sonar_image(w, ping)
-        msg.ranges = np.zeros(0, np.float32)
-        w.write("/sonar/image", "marine_acoustic_msgs/msg/ProjectedSonarImage", 1.0, msg)
-    assert_clean_error(run_cli("map", log, "--out", tmp_path / "ws"), "topic /sonar/image")
+    log = write_sonar_image_log(tmp_path / "fls.mcap", bins=np.zeros(0))
+    assert_clean_error(run_cli("map", log, "--out", tmp_path / "ws"), "topic /fls/image")
     assert not (tmp_path / "ws" / "map").exists()
 
 

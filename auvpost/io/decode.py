@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import functools
 import operator
+from dataclasses import dataclass
 from enum import StrEnum
 
 import cv2
 import numpy as np
 from rosbags.image import message_to_cvimage
 
+from auvpost.errors import check_options
 from auvpost.geometry import R_ENU_NED, R_FLU_FRD, matrix_to_quat, quat_to_matrix
 from auvpost.io.records import CameraCalibration, NavSample, SonarPing, Transform
 
@@ -43,6 +45,47 @@ class SonarConvention(StrEnum):
 
     Z_BORESIGHT = "z_boresight"  # ≥ 1.1: boresight +z, fan in the y–z plane, tx angle towards +x
     X_BORESIGHT = "x_boresight"  # acoustic_msgs / < 1.1: boresight +x, fan in the x–y plane (ALGORITHMS.md eq. 1)
+
+
+@dataclass(frozen=True)
+class ReturnDetector:
+    """How a beam's return is found along its intensity profile (range bins of an imaging sonar's beam): the first
+    bin past the blanking distance that starts a run of `min_run` bins above the threshold — the echo's leading
+    edge. The brightest bin, which it replaces, picks the near field's ring-down and the multipath behind a wall."""
+
+    blanking: float = 0.5  # m: the transducer's ring-down; nearer bins are not returns
+    threshold: float | None = None  # intensity a return must exceed; None: the profile's own noise floor
+    noise_k: float = 5.0  # the noise floor: median + k · 1.4826 · MAD of the profile's bins past the blanking
+    min_run: int = 2  # consecutive bins above the threshold (a speckle spike is one bin)
+
+    def __post_init__(self) -> None:
+        check_options(self, positive=("noise_k", "min_run"), non_negative=("blanking", "threshold"))
+
+
+def first_returns(profiles: np.ndarray, bin_ranges: np.ndarray, detector: ReturnDetector) -> tuple[np.ndarray, np.ndarray]:
+    """(range, intensity) of each profile's return (rows of profiles, bins at bin_ranges, m); +inf and 0 where a
+    profile has none: the beam saw nothing out to its last bin."""
+    profiles = np.asarray(profiles, float)
+    beams = profiles.shape[0]
+    past = np.flatnonzero(bin_ranges >= detector.blanking)
+    ranges, inten = np.full(beams, np.inf), np.zeros(beams)
+    run = detector.min_run
+    if len(past) < run:
+        return ranges, inten
+    p = profiles[:, past]
+    if detector.threshold is not None:
+        threshold = np.full(beams, detector.threshold)
+    else:
+        median = np.median(p, axis=1)
+        threshold = median + detector.noise_k * 1.4826 * np.median(np.abs(p - median[:, None]), axis=1)
+    above = (p > threshold[:, None]).astype(np.int32)
+    counts = np.cumsum(np.pad(above, ((0, 0), (1, 0))), axis=1)
+    starts = (counts[:, run:] - counts[:, :-run]) == run  # bins i..i+run-1 all above
+    found = starts.any(axis=1)
+    first = np.argmax(starts, axis=1)
+    ranges[found] = bin_ranges[past[first[found]]]
+    inten[found] = p[found, first[found]]
+    return ranges, inten
 
 
 def stamp(msg: object) -> float:
@@ -110,8 +153,10 @@ def _limits(ranges: np.ndarray, max_range: float, min_range: float = 0.0) -> np.
     return (ranges > min_range) & (ranges <= max_range)
 
 
-def sonar(msg: object, msgtype: str, *, convention: SonarConvention, max_range: float) -> SonarPing:
-    """Any supported sonar message → SonarPing (beams with no usable return are kept, flagged invalid)."""
+def sonar(msg: object, msgtype: str, *, convention: SonarConvention, max_range: float,
+          detector: ReturnDetector = ReturnDetector()) -> SonarPing:
+    """Any supported sonar message → SonarPing (beams with no usable return are kept, flagged invalid; a beam
+    whose intensity profile has no return has range +inf: it saw nothing out to its range)."""
     kind = msgtype.rsplit("/", 1)[-1]
     frame = msg.header.frame_id
     if kind == "LaserScan":
@@ -147,16 +192,16 @@ def sonar(msg: object, msgtype: str, *, convention: SonarConvention, max_range: 
         offsets = twtt + msg.tx_delays if len(msg.tx_delays) == n else twtt
         limit = max_range
     elif kind == "ProjectedSonarImage":
-        ranges, inten, dirs = _strongest_returns(msg, convention)
+        ranges, inten, dirs, last_bin = _image_returns(msg, detector)
         n = len(ranges)
         angles = np.arctan2(dirs[:, 1], dirs[:, 2] if convention is SonarConvention.Z_BORESIGHT else dirs[:, 0])
         valid = _limits(ranges, max_range)
         offsets = np.zeros(n)
-        limit = max_range
+        limit = min(max_range, last_bin)
     else:  # pragma: no cover - guarded by the caller's type check
         raise ValueError(msgtype)
-    if not np.isfinite(ranges).all():
-        ranges = np.where(np.isfinite(ranges), ranges, np.nan)
+    if not np.isfinite(ranges).all():  # NaN for any other non-finite range; +inf stays: no return
+        ranges = np.where(np.isfinite(ranges) | np.isposinf(ranges), ranges, np.nan)
     return SonarPing(
         t=stamp(msg), frame_id=frame, directions=dirs, ranges=ranges, intensities=inten, valid=valid,
         angles=angles, time_offsets=offsets, max_range=float(limit),
@@ -193,8 +238,9 @@ def _cloud_points(msg: object, kind: str) -> tuple[np.ndarray, np.ndarray]:
 _SONAR_DTYPES = {0: "u1", 1: "i1", 2: "u2", 3: "i2", 4: "u4", 5: "i4", 8: "f4"}
 
 
-def _strongest_returns(msg: object, convention: SonarConvention) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per beam of a projected sonar image, the range bin with the strongest echo (bottom detection)."""
+def _image_returns(msg: object, detector: ReturnDetector) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Per beam of a projected sonar image, its return along the beam's range bins (first_returns); and the last
+    bin's range."""
     img = msg.image
     beams = int(img.beam_count)
     bins = np.asarray(msg.ranges, float)
@@ -204,14 +250,15 @@ def _strongest_returns(msg: object, convention: SonarConvention) -> tuple[np.nda
         raise ValueError(f"a sonar image with {len(bins)} range bins and {beams} beams")
     if data.size < beams * len(bins):
         raise ValueError(f"a sonar image of {beams} beams × {len(bins)} bins holds only {data.size} samples")
-    data = data[: beams * len(bins)].reshape(len(bins), beams).astype(float)
-    best = np.argmax(data, axis=0)
-    ranges = bins[best]
-    inten = data[best, np.arange(beams)]
-    ranges = np.where(inten > 0, ranges, np.nan)
+    profiles = data[: beams * len(bins)].reshape(len(bins), beams).T
+    if not np.isfinite(profiles).all():
+        raise ValueError("a sonar image with NaN or infinite intensities")
+    ranges, inten = first_returns(profiles, bins, detector)
     vecs = np.array([[v.x, v.y, v.z] for v in msg.beam_directions], float).reshape(-1, 3)
     dirs, _ = _unit(vecs)
-    return ranges, inten, dirs
+    if len(dirs) != beams:
+        raise ValueError(f"a sonar image of {beams} beams with {len(dirs)} beam directions")
+    return ranges, inten, dirs, float(bins.max())
 
 
 def camera_info(msg: object) -> CameraCalibration:

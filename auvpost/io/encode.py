@@ -91,13 +91,16 @@ def point_cloud(w: LogWriter, ping: SonarPing) -> object:
 
 
 def projected_sonar_image(w: LogWriter, ping: SonarPing, *, bin_size: float = 0.05, package: str = "marine_acoustic_msgs") -> object:
-    """A ping → ProjectedSonarImage: one echo per beam, at the bin of its range, in a uint8 image."""
+    """A ping → ProjectedSonarImage: one echo per beam in a uint8 image, its leading edge at the bin of its range
+    and decaying over the next two bins (as a pulse's echo spans several); no echo on an invalid beam."""
     n = ping.beam_count
-    rmax = float(np.nanmax(np.where(ping.valid, ping.ranges, 0.0))) + 2 * bin_size
+    rmax = float(np.nanmax(np.where(ping.valid, ping.ranges, 0.0))) + 4 * bin_size
     bins = np.arange(0.0, rmax, bin_size, dtype=np.float32)
     data = np.zeros((len(bins), n), np.uint8)
     for i in np.flatnonzero(ping.valid):
-        data[int(np.argmin(np.abs(bins - ping.ranges[i]))), i] = max(1, min(255, int(ping.intensities[i]) or 200))
+        peak = max(4, min(255, int(ping.intensities[i]) or 200))
+        k = int(np.argmin(np.abs(bins - ping.ranges[i])))
+        data[k:k + 3, i] = [peak, peak // 2, peak // 4][: len(bins) - k]
     info = w.msg(f"{package}/msg/PingInfo", frequency=400e3, sound_speed=1500.0,
                  tx_beamwidths=np.zeros(0, np.float32), rx_beamwidths=np.zeros(0, np.float32))
     dirs = [_vec3(w, d) for d in ping.directions]

@@ -58,7 +58,9 @@ def hillshade(z: np.ndarray, resolution: float, *, azimuth_deg: float = 315.0, a
     """Lambertian shading in [0, 1] of a height grid (row 0 south) lit from the azimuth (clockwise from north)
     and altitude GDAL's gdaldem uses by default; NaN where z is."""
     filled = np.where(np.isfinite(z), z, np.nanmedian(z) if np.isfinite(z).any() else 0.0)
-    dz_dy, dz_dx = np.gradient(filled, resolution)
+    # a grid one cell wide (a single sonar line) has no slope across it
+    dz_dy = np.gradient(filled, resolution, axis=0) if z.shape[0] > 1 else np.zeros_like(filled)
+    dz_dx = np.gradient(filled, resolution, axis=1) if z.shape[1] > 1 else np.zeros_like(filled)
     az, alt = np.radians(azimuth_deg), np.radians(altitude_deg)
     light = np.array([np.sin(az) * np.cos(alt), np.cos(az) * np.cos(alt), np.sin(alt)])  # east, north, up
     normal_len = np.sqrt(dz_dx ** 2 + dz_dy ** 2 + 1.0)

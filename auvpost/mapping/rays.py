@@ -65,20 +65,21 @@ def ping_rays(pings: list[SonarPing], poses: PoseSource, config: MapConfig, stat
         stats.first_t = min(stats.first_t, ping.t)
         stats.last_t = max(stats.last_t, ping.t)
         r = ping.ranges
+        nothing = np.isposinf(r)  # a profile with no return: the beam saw nothing out to its range
         with np.errstate(invalid="ignore"):
-            beyond = ping.valid & (r > config.max_range)
+            beyond = (ping.valid & (r > config.max_range)) | nothing
         hit = ping.valid & ~beyond
         clear = beyond if config.clear_beyond_max_range else np.zeros_like(beyond)
         use = hit | clear
         stats.beyond_max_range += int(beyond.sum())
-        stats.invalid += int((~ping.valid).sum())
+        stats.invalid += int((~ping.valid & ~nothing).sum())
         if not use.any():
             starts.append(starts[-1])
             continue
         t = ping.t + ping.time_offsets[use]
         rot, org, ok = poses.at(t)
         stats.no_navigation += int((~ok).sum())
-        dist = np.where(hit[use], r[use], config.max_range)[ok]
+        dist = np.where(hit[use], r[use], min(config.max_range, ping.max_range))[ok]
         d_world = np.einsum("nij,nj->ni", rot[ok], ping.directions[use][ok])
         origins.append(org[ok])
         ends.append(org[ok] + d_world * dist[:, None])
