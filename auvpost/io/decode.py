@@ -171,11 +171,17 @@ def sonar(msg: object, msgtype: str, *, convention: SonarConvention, max_range: 
     elif kind in ("PointCloud2", "PointCloud"):
         points, inten = _cloud_points(msg, kind)
         dirs, ranges = _unit(points)
+        limit = max_range
+        groups = _profile_rays(dirs, ranges) if inten is not None else None
+        if groups is not None:  # a scanning sonar's scan line: range bins along a few rays
+            dirs, ranges, inten, last_bin = _profile_returns(dirs, ranges, inten, groups, detector)
+            limit = min(max_range, last_bin)
+        elif inten is None:
+            inten = np.zeros(len(ranges))
         n = len(ranges)
-        angles = np.arctan2(points[:, 1], points[:, 0])
+        angles = np.arctan2(dirs[:, 1], dirs[:, 0])
         valid = _limits(ranges, max_range)
         offsets = np.zeros(n)
-        limit = max_range
     elif kind == "SonarDetections":  # the hot path of MBES logs: as few array passes as possible
         twtt = np.asarray(msg.two_way_travel_times, np.float64)
         n = twtt.size
@@ -211,10 +217,47 @@ def sonar(msg: object, msgtype: str, *, convention: SonarConvention, max_range: 
 _PC2_DTYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
 
 
-def _cloud_points(msg: object, kind: str) -> tuple[np.ndarray, np.ndarray]:
+PROFILE_MIN_BINS = 8  # a ray with at least this many points of a cloud is a profile of range bins
+PROFILE_RAY_TOLERANCE = 1e-3  # rad between consecutive points' directions along one ray
+
+
+def _profile_rays(dirs: np.ndarray, ranges: np.ndarray) -> list[np.ndarray] | None:
+    """The point indices of each ray when a cloud with intensities is a set of intensity profiles — its points,
+    in order, run along a few rays from the sensor (at least PROFILE_MIN_BINS each) — else None (a cloud of returns)."""
+    n = len(ranges)
+    if n < PROFILE_MIN_BINS or not np.isfinite(ranges).all():
+        return None
+    turn = np.linalg.norm(np.diff(dirs, axis=0), axis=1) > PROFILE_RAY_TOLERANCE
+    groups = np.split(np.arange(n), np.flatnonzero(turn) + 1)
+    if min(len(g) for g in groups) < PROFILE_MIN_BINS:
+        return None
+    # one ray each, not a fine scan whose neighbours chain: every point within the tolerance of its ray's first
+    if any(np.linalg.norm(dirs[g] - dirs[g[0]], axis=1).max() > PROFILE_RAY_TOLERANCE for g in groups):
+        return None
+    return groups
+
+
+def _profile_returns(dirs: np.ndarray, ranges: np.ndarray, inten: np.ndarray, groups: list[np.ndarray],
+                     detector: ReturnDetector) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """One beam per ray: its mean direction and its first return (first_returns) along its bins by range."""
+    if not np.isfinite(inten).all():
+        raise ValueError("an intensity profile with NaN or infinite intensities")
+    beam_dirs, beam_ranges, beam_inten = [], [], []
+    for g in groups:
+        order = g[np.argsort(ranges[g], kind="stable")]
+        r, i = first_returns(inten[order][None, :], ranges[order], detector)
+        beam_dirs.append(dirs[g].mean(axis=0))
+        beam_ranges.append(r[0])
+        beam_inten.append(i[0])
+    unit, _ = _unit(np.array(beam_dirs))
+    return unit, np.array(beam_ranges), np.array(beam_inten), float(ranges.max())
+
+
+def _cloud_points(msg: object, kind: str) -> tuple[np.ndarray, np.ndarray | None]:
+    """(points, intensities or None when the cloud has none) of a PointCloud / PointCloud2."""
     if kind == "PointCloud":
         pts = np.array([[p.x, p.y, p.z] for p in msg.points], float).reshape(-1, 3)
-        inten = np.zeros(len(pts))
+        inten = None
         for ch in msg.channels:
             if ch.name.lower() in ("intensity", "intensities") and len(ch.values) == len(pts):
                 inten = np.asarray(ch.values, float)
@@ -231,7 +274,7 @@ def _cloud_points(msg: object, kind: str) -> tuple[np.ndarray, np.ndarray]:
     count = msg.width * msg.height
     arr = np.frombuffer(np.asarray(msg.data, np.uint8).tobytes(), dtype=dtype, count=count)
     pts = np.stack([arr["x"], arr["y"], arr["z"]], axis=1).astype(float)
-    inten = arr["intensity"].astype(float) if "intensity" in names else np.zeros(count)
+    inten = arr["intensity"].astype(float) if "intensity" in names else None
     return pts, inten
 
 
