@@ -28,6 +28,8 @@ SONAR_TYPES = (
     "acoustic_msgs/msg/SonarDetections",
     "marine_acoustic_msgs/msg/ProjectedSonarImage",
     "acoustic_msgs/msg/ProjectedSonarImage",
+    "marine_acoustic_msgs/msg/RawSonarImage",
+    "acoustic_msgs/msg/RawSonarImage",
 )
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
 CAMERA_INFO_TYPE = "sensor_msgs/msg/CameraInfo"
@@ -204,6 +206,24 @@ def sonar(msg: object, msgtype: str, *, convention: SonarConvention, max_range: 
         valid = _limits(ranges, max_range)
         offsets = np.zeros(n)
         limit = min(max_range, last_bin)
+    elif kind == "RawSonarImage":  # beams by their angles, bins by their sample times
+        c, rate = float(msg.ping_info.sound_speed), float(msg.sample_rate)
+        if not (c > 0 and rate > 0):
+            raise ValueError(f"a raw sonar image with sound speed {c} m/s and sample rate {rate} Hz")
+        samples = int(msg.samples_per_beam)
+        bins = (int(msg.sample0) + np.arange(samples)) * (c / (2.0 * rate))
+        profiles = _image_profiles(msg.image, samples)
+        n = profiles.shape[0]
+        if len(msg.rx_angles) != n:
+            raise ValueError(f"a raw sonar image of {n} beams with {len(msg.rx_angles)} rx angles")
+        ranges, inten = first_returns(profiles, bins, detector)
+        tx = msg.tx_angles if len(msg.tx_angles) == n else np.zeros(n, np.float32)
+        dirs = _beam_directions(tx, msg.rx_angles, convention)
+        angles = np.asarray(msg.rx_angles, np.float64)
+        valid = _limits(ranges, max_range)
+        delays = np.asarray(msg.tx_delays, float) if len(msg.tx_delays) == n else np.zeros(n)
+        offsets = np.where(np.isfinite(ranges), delays + 2.0 * ranges / c, np.nan)
+        limit = min(max_range, float(bins.max()))
     else:  # pragma: no cover - guarded by the caller's type check
         raise ValueError(msgtype)
     if not np.isfinite(ranges).all():  # NaN for any other non-finite range; +inf stays: no return
@@ -281,26 +301,31 @@ def _cloud_points(msg: object, kind: str) -> tuple[np.ndarray, np.ndarray | None
 _SONAR_DTYPES = {0: "u1", 1: "i1", 2: "u2", 3: "i2", 4: "u4", 5: "i4", 8: "f4"}
 
 
+def _image_profiles(img: object, samples: int) -> np.ndarray:
+    """The (beams, samples) intensities of a SonarImageData holding `samples` rows of `beam_count` values."""
+    beams = int(img.beam_count)
+    dt = np.dtype((">" if img.is_bigendian else "<") + _SONAR_DTYPES.get(int(img.dtype), "u1"))
+    data = np.frombuffer(np.asarray(img.data, np.uint8).tobytes(), dtype=dt)
+    if samples < 1 or beams < 1:
+        raise ValueError(f"a sonar image with {samples} range bins and {beams} beams")
+    if data.size < beams * samples:
+        raise ValueError(f"a sonar image of {beams} beams × {samples} bins holds only {data.size} samples")
+    profiles = data[: beams * samples].reshape(samples, beams).T
+    if not np.isfinite(profiles).all():
+        raise ValueError("a sonar image with NaN or infinite intensities")
+    return profiles
+
+
 def _image_returns(msg: object, detector: ReturnDetector) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Per beam of a projected sonar image, its return along the beam's range bins (first_returns); and the last
     bin's range."""
-    img = msg.image
-    beams = int(img.beam_count)
     bins = np.asarray(msg.ranges, float)
-    dt = np.dtype((">" if img.is_bigendian else "<") + _SONAR_DTYPES.get(int(img.dtype), "u1"))
-    data = np.frombuffer(np.asarray(img.data, np.uint8).tobytes(), dtype=dt)
-    if not len(bins) or beams < 1:
-        raise ValueError(f"a sonar image with {len(bins)} range bins and {beams} beams")
-    if data.size < beams * len(bins):
-        raise ValueError(f"a sonar image of {beams} beams × {len(bins)} bins holds only {data.size} samples")
-    profiles = data[: beams * len(bins)].reshape(len(bins), beams).T
-    if not np.isfinite(profiles).all():
-        raise ValueError("a sonar image with NaN or infinite intensities")
+    profiles = _image_profiles(msg.image, len(bins))
     ranges, inten = first_returns(profiles, bins, detector)
     vecs = np.array([[v.x, v.y, v.z] for v in msg.beam_directions], float).reshape(-1, 3)
     dirs, _ = _unit(vecs)
-    if len(dirs) != beams:
-        raise ValueError(f"a sonar image of {beams} beams with {len(dirs)} beam directions")
+    if len(dirs) != profiles.shape[0]:
+        raise ValueError(f"a sonar image of {profiles.shape[0]} beams with {len(dirs)} beam directions")
     return ranges, inten, dirs, float(bins.max())
 
 

@@ -91,22 +91,43 @@ def point_cloud(w: LogWriter, ping: SonarPing) -> object:
 
 
 def projected_sonar_image(w: LogWriter, ping: SonarPing, *, bin_size: float = 0.05, package: str = "marine_acoustic_msgs") -> object:
-    """A ping → ProjectedSonarImage: one echo per beam in a uint8 image, its leading edge at the bin of its range
-    and decaying over the next two bins (as a pulse's echo spans several); no echo on an invalid beam."""
+    """A ping → ProjectedSonarImage: one echo per beam (_echo_image), bins from 0 m."""
     n = ping.beam_count
     rmax = float(np.nanmax(np.where(ping.valid, ping.ranges, 0.0))) + 4 * bin_size
     bins = np.arange(0.0, rmax, bin_size, dtype=np.float32)
-    data = np.zeros((len(bins), n), np.uint8)
-    for i in np.flatnonzero(ping.valid):
-        peak = max(4, min(255, int(ping.intensities[i]) or 200))
-        k = int(np.argmin(np.abs(bins - ping.ranges[i])))
-        data[k:k + 3, i] = [peak, peak // 2, peak // 4][: len(bins) - k]
+    data = _echo_image(ping, bins)
     info = w.msg(f"{package}/msg/PingInfo", frequency=400e3, sound_speed=1500.0,
                  tx_beamwidths=np.zeros(0, np.float32), rx_beamwidths=np.zeros(0, np.float32))
     dirs = [_vec3(w, d) for d in ping.directions]
     img = w.msg(f"{package}/msg/SonarImageData", is_bigendian=False, dtype=0, beam_count=n, data=data.ravel())
     return w.msg(f"{package}/msg/ProjectedSonarImage", header=w.header(ping.t, ping.frame_id), ping_info=info,
                  beam_directions=dirs, ranges=bins, image=img)
+
+
+def _echo_image(ping: SonarPing, bins: np.ndarray) -> np.ndarray:
+    """(bins, beams) uint8: each valid beam's echo, its leading edge at the bin of its range and decaying over the
+    next two bins (as a pulse's echo spans several); no echo on an invalid beam."""
+    data = np.zeros((len(bins), ping.beam_count), np.uint8)
+    for i in np.flatnonzero(ping.valid):
+        peak = max(4, min(255, int(ping.intensities[i]) or 200))
+        k = int(np.argmin(np.abs(bins - ping.ranges[i])))
+        data[k:k + 3, i] = [peak, peak // 2, peak // 4][: len(bins) - k]
+    return data
+
+
+def raw_sonar_image(w: LogWriter, ping: SonarPing, *, bin_size: float = 0.05, sound_speed: float = 1500.0,
+                    package: str = "marine_acoustic_msgs") -> object:
+    """A ping → RawSonarImage: beams by their rx angles (tx 0), samples every bin_size of range from sample 0."""
+    n = ping.beam_count
+    rate = sound_speed / (2.0 * bin_size)
+    samples = int(np.ceil((float(np.nanmax(np.where(ping.valid, ping.ranges, 0.0))) + 4 * bin_size) / bin_size))
+    data = _echo_image(ping, np.arange(samples) * bin_size)
+    info = w.msg(f"{package}/msg/PingInfo", frequency=400e3, sound_speed=sound_speed,
+                 tx_beamwidths=np.zeros(0, np.float32), rx_beamwidths=np.zeros(0, np.float32))
+    img = w.msg(f"{package}/msg/SonarImageData", is_bigendian=False, dtype=0, beam_count=n, data=data.ravel())
+    return w.msg(f"{package}/msg/RawSonarImage", header=w.header(ping.t, ping.frame_id), ping_info=info,
+                 sample_rate=float(rate), samples_per_beam=samples, sample0=0, tx_delays=np.zeros(n, np.float32),
+                 tx_angles=np.zeros(n, np.float32), rx_angles=ping.angles.astype(np.float32), image=img)
 
 
 def camera_info(w: LogWriter, t: float, cal: CameraCalibration) -> object:

@@ -55,6 +55,17 @@ geometry_msgs/Vector3[] beam_directions
 float32[] ranges
 {pkg}/SonarImageData image
 """,
+    "RawSonarImage": """
+std_msgs/Header header
+{pkg}/PingInfo ping_info
+float32 sample_rate
+uint32 samples_per_beam
+uint32 sample0
+float32[] tx_delays
+float32[] tx_angles
+float32[] rx_angles
+{pkg}/SonarImageData image
+""",
 }
 
 SONAR_PACKAGES = ("marine_acoustic_msgs", "acoustic_msgs")

@@ -18,6 +18,7 @@ SONAR_TOPICS = {
     "/mbes/pc2": "sensor_msgs/msg/PointCloud2",
     "/mbes/pc": "sensor_msgs/msg/PointCloud",
     "/mbes/image": "marine_acoustic_msgs/msg/ProjectedSonarImage",
+    "/mbes/raw": "marine_acoustic_msgs/msg/RawSonarImage",
 }
 NAV_TYPES = ["nav_msgs/msg/Odometry", "geometry_msgs/msg/PoseWithCovarianceStamped", "geometry_msgs/msg/PoseStamped"]
 
@@ -66,6 +67,8 @@ def _write(path, fmt, rng):
                     msg = encode.point_cloud2(w, ping)
                 elif mt.endswith("PointCloud"):
                     msg = encode.point_cloud(w, ping)
+                elif mt.endswith("RawSonarImage"):
+                    msg = encode.raw_sonar_image(w, ping, bin_size=0.01)
                 else:
                     msg = encode.projected_sonar_image(w, ping, bin_size=0.01)
                 w.write(topic, mt, t + 0.02, msg)
@@ -110,7 +113,7 @@ def test_every_message_type_round_trips(tmp_path, fmt):
         for got, want in zip(pings, truth["pings"]):
             assert got.t == pytest.approx(want.t, abs=1e-9)
             np.testing.assert_array_equal(got.valid, want.valid)
-            tol = 0.006 if topic == "/mbes/image" else 1e-5
+            tol = 0.006 if topic in ("/mbes/image", "/mbes/raw") else 1e-5  # the nearest 1 cm bin
             np.testing.assert_allclose(got.ranges[want.valid], want.ranges[want.valid], atol=tol, rtol=1e-6)
             if topic == "/mbes/scan":
                 np.testing.assert_allclose(got.angles, want.angles, atol=1e-6)
