@@ -64,6 +64,9 @@ def _coerce(value: object, hint: object, where: str) -> object:
         return value
     if hint in (str, bool) and isinstance(value, hint):
         return value
+    if origin is dict and isinstance(value, dict):
+        key_hint, value_hint = typing.get_args(hint)
+        return {_coerce(k, key_hint, where): _coerce(v, value_hint, f"{where}.{k}") for k, v in value.items()}
     if origin in (list, tuple) and isinstance(value, (list, tuple)):
         (item,) = typing.get_args(hint)[:1] or (object,)
         return [_coerce(v, item, f"{where}[{i}]") for i, v in enumerate(value)] if item is not object else list(value)

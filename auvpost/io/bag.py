@@ -57,6 +57,7 @@ class ReadOptions:
     sonar_convention: decode.SonarConvention = decode.SonarConvention.Z_BORESIGHT
     sonar_max_range: float = 200.0  # m: returns beyond are invalid
     returns: decode.ReturnDetector = field(default_factory=decode.ReturnDetector)  # along imaging-sonar beams
+    clouds: dict[str, decode.CloudReading] = field(default_factory=dict)  # topic → how its point clouds are read
     max_nav_gap: float = 2.0  # s: longest navigation gap an interpolation may bridge
     stereo_tolerance: float = 0.005  # s: largest left/right stamp difference of a stereo pair
     body_frame: str = "base_link"  # the frame the navigation poses are of (REP-105)
@@ -256,7 +257,8 @@ class DiveLog:
         for _, mtype, ts, msg in self.messages([topic], start=start, stop=stop):
             with _malformed(topic, ts):
                 ping = decode.sonar(msg, mtype, convention=self.options.sonar_convention,
-                                    max_range=self.options.sonar_max_range, detector=self.options.returns)
+                                    max_range=self.options.sonar_max_range, detector=self.options.returns,
+                                    cloud=self.options.clouds.get(topic, decode.CloudReading.AUTO))
             yield ping
 
     def tf_tree(self) -> TfTree:

@@ -49,6 +49,14 @@ class SonarConvention(StrEnum):
     X_BORESIGHT = "x_boresight"  # acoustic_msgs / < 1.1: boresight +x, fan in the x–y plane (ALGORITHMS.md eq. 1)
 
 
+class CloudReading(StrEnum):
+    """How a point cloud with intensities is read (per topic: ingest.clouds)."""
+
+    AUTO = "auto"  # profiles when its points run along a few rays (_profile_rays), else returns
+    PROFILES = "profiles"  # intensity profiles: one beam per ray, its first return along the bins
+    RETURNS = "returns"  # every point a return
+
+
 @dataclass(frozen=True)
 class ReturnDetector:
     """How a beam's return is found along its intensity profile (range bins of an imaging sonar's beam): the first
@@ -156,7 +164,7 @@ def _limits(ranges: np.ndarray, max_range: float, min_range: float = 0.0) -> np.
 
 
 def sonar(msg: object, msgtype: str, *, convention: SonarConvention, max_range: float,
-          detector: ReturnDetector = ReturnDetector()) -> SonarPing:
+          detector: ReturnDetector = ReturnDetector(), cloud: CloudReading = CloudReading.AUTO) -> SonarPing:
     """Any supported sonar message → SonarPing (beams with no usable return are kept, flagged invalid; a beam
     whose intensity profile has no return has range +inf: it saw nothing out to its range)."""
     kind = msgtype.rsplit("/", 1)[-1]
@@ -174,7 +182,12 @@ def sonar(msg: object, msgtype: str, *, convention: SonarConvention, max_range: 
         points, inten = _cloud_points(msg, kind)
         dirs, ranges = _unit(points)
         limit = max_range
-        groups = _profile_rays(dirs, ranges) if inten is not None else None
+        groups = None
+        if cloud is not CloudReading.RETURNS:
+            groups = _profile_rays(dirs, ranges) if inten is not None else None
+            if cloud is CloudReading.PROFILES and groups is None:
+                raise ValueError("declared as intensity profiles (ingest.clouds), but its points have no intensity "
+                                 f"or do not run along rays of at least {PROFILE_MIN_BINS} bins")
         if groups is not None:  # a scanning sonar's scan line: range bins along a few rays
             dirs, ranges, inten, last_bin = _profile_returns(dirs, ranges, inten, groups, detector)
             limit = min(max_range, last_bin)

@@ -96,3 +96,28 @@ def test_nan_intensity_in_a_profile_is_one_clear_line(tmp_path):
     assert_clean_error(run_cli("map", log, "--out", tmp_path / "ws", "--static-pose", "0 0 -1 0 0 0 1"),
                        "topic /sonar/scan_line")
     assert not (tmp_path / "ws" / "map").exists()
+
+
+def test_declared_as_returns_every_bin_is_a_hit_and_a_cloud_of_returns_is_no_profile(tmp_path):
+    log = _tank_log(tmp_path / "tank.mcap", "PointCloud2")
+    config = tmp_path / "returns.yaml"
+    config.write_text("ingest:\n  clouds:\n    /sonar/scan_line: returns\n")
+    result = run_cli("map", log, "--out", tmp_path / "ws", "--static-pose", "0 0 -1 0 0 0 1", "--resolution", "0.05",
+                     "--config", config)
+    assert result.exit_code == 0, result.stderr
+    pts = np.asarray(o3d.io.read_point_cloud(str(tmp_path / "ws" / "map" / "occupied.ply")).points)
+    # the disc (out to the last bin) that the profile detection prevents: a quarter of it in the free water
+    assert np.mean(np.all(np.abs(pts[:, :2]) < HALF - 0.1, axis=1)) > 0.2
+    with LogWriter(tmp_path / "fan.mcap", LogFormat.MCAP) as w:  # an MBES fan: one return per direction
+        ang = np.linspace(-1.0, 1.0, 64)
+        dirs = np.stack([np.zeros(64), np.sin(ang), -np.cos(ang)], axis=1)
+        ping = SonarPing(0.0, "sonar", dirs, np.full(64, 3.0), np.full(64, 50.0), np.ones(64, bool), ang,
+                         np.zeros(64), 20.0)
+        w.write("/sonar/scan_line", "sensor_msgs/msg/PointCloud2", 0.0, encode.point_cloud2(w, ping))
+    profiles = tmp_path / "profiles.yaml"
+    profiles.write_text("ingest:\n  clouds:\n    /sonar/scan_line: profiles\n")
+    assert_clean_error(run_cli("map", tmp_path / "fan.mcap", "--out", tmp_path / "ws2", "--static-pose",
+                               "0 0 -1 0 0 0 1", "--config", profiles), "topic /sonar/scan_line")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("ingest:\n  clouds:\n    /sonar/scan_line: bins\n")
+    assert_clean_error(run_cli("map", log, "--out", tmp_path / "ws3", "--config", bad), "not one of")
