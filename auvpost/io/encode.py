@@ -92,16 +92,24 @@ def point_cloud(w: LogWriter, ping: SonarPing) -> object:
 
 def projected_sonar_image(w: LogWriter, ping: SonarPing, *, bin_size: float = 0.05, package: str = "marine_acoustic_msgs") -> object:
     """A ping → ProjectedSonarImage: one echo per beam (_echo_image), bins from 0 m."""
-    n = ping.beam_count
-    rmax = float(np.nanmax(np.where(ping.valid, ping.ranges, 0.0))) + 4 * bin_size
-    bins = np.arange(0.0, rmax, bin_size, dtype=np.float32)
-    data = _echo_image(ping, bins)
-    info = w.msg(f"{package}/msg/PingInfo", frequency=400e3, sound_speed=1500.0,
-                 tx_beamwidths=np.zeros(0, np.float32), rx_beamwidths=np.zeros(0, np.float32))
+    bins = np.arange(0.0, _echo_extent(ping, bin_size), bin_size, dtype=np.float32)
+    info, img = _image_parts(w, package, 1500.0, _echo_image(ping, bins))
     dirs = [_vec3(w, d) for d in ping.directions]
-    img = w.msg(f"{package}/msg/SonarImageData", is_bigendian=False, dtype=0, beam_count=n, data=data.ravel())
     return w.msg(f"{package}/msg/ProjectedSonarImage", header=w.header(ping.t, ping.frame_id), ping_info=info,
                  beam_directions=dirs, ranges=bins, image=img)
+
+
+def _echo_extent(ping: SonarPing, bin_size: float) -> float:
+    """m of range an image of the ping's echoes covers: past the farthest, with room for its decay."""
+    return float(np.nanmax(np.where(ping.valid, ping.ranges, 0.0))) + 4 * bin_size
+
+
+def _image_parts(w: LogWriter, package: str, sound_speed: float, data: np.ndarray) -> tuple[object, object]:
+    """(PingInfo, SonarImageData) of a sonar image whose uint8 data is (bins, beams)."""
+    info = w.msg(f"{package}/msg/PingInfo", frequency=400e3, sound_speed=sound_speed,
+                 tx_beamwidths=np.zeros(0, np.float32), rx_beamwidths=np.zeros(0, np.float32))
+    img = w.msg(f"{package}/msg/SonarImageData", is_bigendian=False, dtype=0, beam_count=data.shape[1], data=data.ravel())
+    return info, img
 
 
 def _echo_image(ping: SonarPing, bins: np.ndarray) -> np.ndarray:
@@ -120,11 +128,8 @@ def raw_sonar_image(w: LogWriter, ping: SonarPing, *, bin_size: float = 0.05, so
     """A ping → RawSonarImage: beams by their rx angles (tx 0), samples every bin_size of range from sample 0."""
     n = ping.beam_count
     rate = sound_speed / (2.0 * bin_size)
-    samples = int(np.ceil((float(np.nanmax(np.where(ping.valid, ping.ranges, 0.0))) + 4 * bin_size) / bin_size))
-    data = _echo_image(ping, np.arange(samples) * bin_size)
-    info = w.msg(f"{package}/msg/PingInfo", frequency=400e3, sound_speed=sound_speed,
-                 tx_beamwidths=np.zeros(0, np.float32), rx_beamwidths=np.zeros(0, np.float32))
-    img = w.msg(f"{package}/msg/SonarImageData", is_bigendian=False, dtype=0, beam_count=n, data=data.ravel())
+    samples = int(np.ceil(_echo_extent(ping, bin_size) / bin_size))
+    info, img = _image_parts(w, package, sound_speed, _echo_image(ping, np.arange(samples) * bin_size))
     return w.msg(f"{package}/msg/RawSonarImage", header=w.header(ping.t, ping.frame_id), ping_info=info,
                  sample_rate=float(rate), samples_per_beam=samples, sample0=0, tx_delays=np.zeros(n, np.float32),
                  tx_angles=np.zeros(n, np.float32), rx_angles=ping.angles.astype(np.float32), image=img)

@@ -33,7 +33,7 @@ GROW = 256  # cells the sounding grid grows by at a time
 
 
 class SoundingGrid:
-    """The soundings (beam returns, world frame) binned per cell as they stream in — count, Σz and Σz², mbgrid's
+    """The soundings (beam returns, world frame) binned per cell as they stream in — count and Σz, mbgrid's
     mean grid — and histograms of their spacing across track (beam to beam in a ping) and along track (ping to
     ping), which set the interpolation radius. Memory follows the surveyed area, not the dive's length."""
 
@@ -42,7 +42,6 @@ class SoundingGrid:
         self.col0 = self.row0 = 0  # cell index of array element [0, 0]
         self.count = np.zeros((0, 0), np.int64)
         self.total = np.zeros((0, 0))
-        self.squares = np.zeros((0, 0))
         self.across = np.zeros(SPACING_BINS, np.int64)
         self.along = np.zeros(SPACING_BINS, np.int64)
         self._last_centre: np.ndarray | None = None
@@ -71,7 +70,6 @@ class SoundingGrid:
         size = shape[0] * shape[1]
         self.count += np.bincount(flat, minlength=size).reshape(shape)
         self.total += np.bincount(flat, points[:, 2], minlength=size).reshape(shape)
-        self.squares += np.bincount(flat, points[:, 2] ** 2, minlength=size).reshape(shape)
 
     @staticmethod
     def _histogram(hist: np.ndarray, value: float) -> None:
@@ -88,7 +86,7 @@ class SoundingGrid:
         new_r1 = max(r1 + 1 + GROW * (r1 >= self.row0 + rows), self.row0 + rows)
         new_c1 = max(c1 + 1 + GROW * (c1 >= self.col0 + cols), self.col0 + cols)
         pad = ((self.row0 - new_r0, new_r1 - self.row0 - rows), (self.col0 - new_c0, new_c1 - self.col0 - cols))
-        self.count, self.total, self.squares = (np.pad(a, pad) for a in (self.count, self.total, self.squares))
+        self.count, self.total = np.pad(self.count, pad), np.pad(self.total, pad)
         self.row0, self.col0 = new_r0, new_c0
 
     def spacing(self) -> float:

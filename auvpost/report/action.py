@@ -100,6 +100,7 @@ def dive_section(ws: Workspace, cfg: ReportConfig) -> dict:
         if marker:
             section["timings"][step] = marker.get("seconds", 0.0)
     detections = summary["detections"] if summary else []
+    nav = truth = None  # (t, x, y, z, yaw) rows of the ingest's tracks
     if info:
         section["dive"] = {k: info[k] for k in ("path", "duration_s", "messages")}
         section["topics"] = info["topics"]
@@ -152,32 +153,26 @@ def dive_section(ws: Workspace, cfg: ReportConfig) -> dict:
         section["plans"] = {name: {k: p["summary"].get(k) for k in PLAN_KEYS} | {"check_ok": p["summary"]["check"]["ok"]}
                             for name, p in plans.items()}
         if summary:
-            section["figures"]["plans"] = figures.plans(_grid(map_dir / "elevation.tif"), extent,
+            section["figures"]["plans"] = figures.plans(elevation, extent,
                                                         {n: p["path"] for n, p in plans.items()}, detections, cfg.dpi)
     if section["timings"]:
         section["figures"]["timings"] = figures.timings(section["timings"], cfg.dpi)
-    section["views"] = _views(ws, cfg, detections, plans) if cfg.views else {}
+    section["views"] = _views(ws, cfg, detections, plans, nav, truth) if cfg.views else {}
     return section
 
 
-def _track(path: Path, count: int) -> np.ndarray | None:
-    """x, y, z of a CSV track (t, x, y, z, …), decimated."""
-    if not path.exists():
-        return None
-    return views.decimate(np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)[:, 1:4], count)
-
-
-def _views(ws: Workspace, cfg: ReportConfig, detections: list[dict], plans: dict[str, dict]) -> dict[str, dict]:
+def _views(ws: Workspace, cfg: ReportConfig, detections: list[dict], plans: dict[str, dict], nav: np.ndarray | None,
+           truth: np.ndarray | None) -> dict[str, dict]:
     """The 3D views of a dive: the model (reconstruct/model.ply) and the scene (occupied voxels, the navigation
-    and true tracks, the plans, the detections' boxes); each as a plotly figure and a still PNG."""
+    and true tracks — rows t, x, y, z, … — the plans, the detections' boxes); each as a plotly figure and a still."""
+    track = lambda rows: None if rows is None else views.decimate(rows[:, 1:4], cfg.view_track_points)  # noqa: E731
     out = {}
     model_path = ws.step_dir("reconstruct") / "model.ply"
     if ws.marker("reconstruct") and model_path.exists():
         mesh = views.load_mesh(model_path, cfg.view_triangles)
         out["3D model"] = {"figure": views.model_figure(mesh, "3D model (reconstruct/model.glb)"),
                            "still": views.model_still(mesh, cfg.dpi)}
-    data = views.SceneData(nav=_track(ws.step_dir("ingest") / "navigation.csv", cfg.view_track_points),
-                           truth=_track(ws.step_dir("ingest") / "truth.csv", cfg.view_track_points),
+    data = views.SceneData(nav=track(nav), truth=track(truth),
                            plans={n: views.decimate(p["path"], cfg.view_track_points) for n, p in plans.items()},
                            boxes=[(d.get("matched_object") or d["id"], np.array(d["bbox_min"]), np.array(d["bbox_max"]))
                                   for d in detections])
