@@ -28,12 +28,13 @@ def survey_rays(dive: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(per-ping origins (P, 3), ends (R, 3), ping offsets (P + 1,)) of every valid return of the dive."""
     from auvpost.config import Config
     from auvpost.io.bag import DiveLog
-    from auvpost.mapping.rays import RayStats, dive_rays
+    from auvpost.mapping.rays import RayStats, dive_rays, sonar_poses
 
     cfg = Config()
     origins, ends, starts = [], [], [0]
     with DiveLog(dive, options=cfg.ingest) as log:
-        for _, rays in dive_rays(log, cfg.map, RayStats(), track=log.nav_track(), body_frame=cfg.ingest.body_frame):
+        poses, _ = sonar_poses(log, cfg.map, track=log.nav_track(), body_frame=cfg.ingest.body_frame)
+        for _, rays in dive_rays(log, cfg.map, RayStats(), poses):
             for a, b in zip(rays.scan_starts[:-1], rays.scan_starts[1:]):
                 if b > a:
                     origins.append(rays.origins[a:b].mean(axis=0))

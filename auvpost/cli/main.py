@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
+import yaml
 from rich.console import Console
 from rich.table import Table
 
@@ -105,18 +106,28 @@ def info(
         o = r["stamp_offset_s"]
         roles.add_row(name, f"{o['mean']:+.4f} ± {o['std']:.4f}", f"{r['largest_gap_s']:.3f}", str(r["non_monotonic"]))
     console.print(roles)
+    for t in summary["topics"]:
+        if "fields" not in t:
+            continue
+        console.print(f"\n[bold]{t['topic']}[/] has a type auvpost does not know, {t['type']}; its fields:")
+        console.print("  " + ", ".join(f"{f['path']} ({f['type']})" for f in t["fields"]), highlight=False)
+        if "suggested" in t:
+            text = yaml.safe_dump({"ingest": {"custom": [t["suggested"]]}}, sort_keys=False)
+            console.print("to read it, declare it in auvpost.yaml (check the units):", highlight=False)
+            console.print(text.rstrip(), highlight=False, markup=False)
 
 
 @app.command()
 @guarded
 def simulate(
     out: Annotated[Path, typer.Option("--out", help="New folder for the dive (log, objects.yaml, truth/).")],
-    scene: Annotated[str, typer.Option(help="manifold, flat or breakwater.")] = "manifold",
+    scene: Annotated[str, typer.Option(help="manifold, flat, breakwater or tank (a scanning sonar in a test tank).")] = "manifold",
     seed: Annotated[int, typer.Option(help="Random seed: the same seed gives the same dive.")] = 0,
     fmt: Annotated[str, typer.Option("--format", help="mcap, db3 (ROS 2 folder) or bag (ROS 1).")] = "mcap",
     duration: Annotated[Optional[float], typer.Option(help="Seconds of dive; default the whole mission.")] = None,
     image_size: Annotated[Optional[str], typer.Option(help="Camera resolution WxH, e.g. 640x480.")] = None,
     sonar_message: Annotated[Optional[str], typer.Option(help="detections, laserscan or pointcloud2.")] = None,
+    scan_message: Annotated[Optional[str], typer.Option(help="Tank scan lines as pointcloud2, pointcloud or custom.")] = None,
     beams: Annotated[Optional[int], typer.Option(help="MBES beams per ping.")] = None,
     ping_rate: Annotated[Optional[float], typer.Option(help="MBES pings per second.")] = None,
     no_photo: Annotated[bool, typer.Option("--no-photo", help="Survey only, no stereo photo passes.")] = False,
@@ -139,6 +150,8 @@ def simulate(
     mbes = {k: v for k, v in {"message": sonar_message, "beams": beams, "rate": ping_rate}.items() if v is not None}
     if mbes:
         sim["mbes"] = mbes
+    if scan_message is not None:
+        sim["scanning_sonar"] = {"message": scan_message}
     cfg = load_config(config_file=config, overrides={"sim": sim})
     path = run_simulation(cfg.sim, out)
     typer.echo(str(path))

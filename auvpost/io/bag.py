@@ -15,7 +15,7 @@ import numpy as np
 from rosbags.highlevel import AnyReader
 from rosbags.image import ImageError
 
-from auvpost.io import decode
+from auvpost.io import custom, decode
 from auvpost.io.errors import IngestError
 from auvpost.io.msgs import typestore
 from auvpost.io.nav import NavTrack
@@ -58,6 +58,7 @@ class ReadOptions:
     sonar_max_range: float = 200.0  # m: returns beyond are invalid
     returns: decode.ReturnDetector = field(default_factory=decode.ReturnDetector)  # along imaging-sonar beams
     clouds: dict[str, decode.CloudReading] = field(default_factory=dict)  # topic → how its point clouds are read
+    custom: list[custom.CustomTopic] = field(default_factory=list)  # driver-specific topics, by declaration
     max_nav_gap: float = 2.0  # s: longest navigation gap an interpolation may bridge
     stereo_tolerance: float = 0.005  # s: largest left/right stamp difference of a stereo pair
     body_frame: str = "base_link"  # the frame the navigation poses are of (REP-105)
@@ -85,8 +86,8 @@ def find_log(path: Path) -> Path:
     raise IngestError(f"no dive log found in folder {path}", hint="expected dive.mcap, dive.bag, dive.db3 or dive/")
 
 
-def _assign_roles(conns: Sequence, selection: TopicSelection) -> dict[str, Role]:
-    """Role of every topic: by message type and name, user overrides first."""
+def _assign_roles(conns: Sequence, selection: TopicSelection, declared: dict[str, custom.CustomTopic]) -> dict[str, Role]:
+    """Role of every topic: by message type and name, user overrides first, then declared topics."""
     roles: dict[str, Role] = {}
     nav_candidates = []
     for c in conns:
@@ -114,10 +115,12 @@ def _assign_roles(conns: Sequence, selection: TopicSelection) -> dict[str, Role]
     if selection.nav is None and nav_candidates:
         ranked = sorted(nav_candidates, key=lambda n: (bool(_AUX_HINT.search(n)), n))
         roles[ranked[0]] = Role.NAVIGATION
-    overrides = {
+    overrides = {topic: Role.SONAR if spec.kind is custom.CustomKind.PROFILE else Role.NAVIGATION
+                 for topic, spec in declared.items()}
+    overrides.update({
         selection.nav: Role.NAVIGATION, selection.sonar: Role.SONAR,
         selection.left: Role.STEREO_LEFT, selection.right: Role.STEREO_RIGHT,
-    }
+    })
     for topic, role in overrides.items():
         if topic is None:
             continue
@@ -157,8 +160,25 @@ class DiveLog:
             self._conns.append(c)
         if not self._conns:
             raise IngestError(f"log {self.path} has no readable topics", hint="the log is empty or all its types are unknown")
-        self.roles = _assign_roles(self._conns, self.options.topics)
+        self.declared = self._declarations()
+        self.roles = _assign_roles(self._conns, self.options.topics, self.declared)
         return self
+
+    def _declarations(self) -> dict[str, custom.CustomTopic]:
+        """ingest.custom by topic, each checked against its type's definition in the log."""
+        types = {c.topic: c.msgtype for c in self._conns}
+        every = {c.topic: c.msgtype for c in self._reader.connections}
+        out = {}
+        for spec in self.options.custom:
+            if spec.topic not in every:
+                raise IngestError(f"ingest.custom: topic {spec.topic} is not in {self.path}",
+                                  hint=f"topics are: {', '.join(sorted(every))}")
+            if spec.topic not in types:
+                raise IngestError(f"ingest.custom: topic {spec.topic} has type {every[spec.topic]}, whose definition "
+                                  "the log does not carry", hint="re-record it with the definitions (MCAP, ROS 1 bag)")
+            custom.check(spec, types[spec.topic], self._reader.typestore.fielddefs)
+            out[spec.topic] = spec
+        return out
 
     def __exit__(self, *exc: object) -> None:
         if self._reader is not None:
@@ -195,8 +215,16 @@ class DiveLog:
         if required:
             flag = {Role.NAVIGATION: "--nav-topic", Role.SONAR: "--sonar-topic", Role.STEREO_LEFT: "--left-topic",
                     Role.STEREO_RIGHT: "--right-topic"}.get(role, "the config")
-            raise IngestError(f"no {role.value} topic in {self.path}", hint=f"name it with {flag}")
+            unknown = [t for t, r in sorted(self.roles.items()) if r is Role.OTHER and self.msgtype(t) not in typestore().fielddefs]
+            hint = f"name it with {flag}"
+            if unknown and role in (Role.SONAR, Role.NAVIGATION):
+                hint += (f"; or, if it is {unknown[0]} ({self.msgtype(unknown[0])}), declare it in ingest.custom "
+                         f"(`auvpost info {self.path}` shows its fields and the mapping it suggests)")
+            raise IngestError(f"no {role.value} topic in {self.path}", hint=hint)
         return None
+
+    def msgtype(self, topic: str) -> str:
+        return next(c.msgtype for c in self._conns if c.topic == topic)
 
     def topics_with(self, role: Role) -> list[str]:
         return sorted(t for t, r in self.roles.items() if r is role)
@@ -237,9 +265,10 @@ class DiveLog:
 
     def navigation(self, *, start: float | None = None, stop: float | None = None) -> Iterator[NavSample]:
         topic = self.topic_for(Role.NAVIGATION)
+        spec = self.declared.get(topic)
         for _, msgtype, ts, msg in self.messages([topic], start=start, stop=stop):
             with _malformed(topic, ts):
-                sample = decode.navigation(msg, msgtype)
+                sample = custom.navigation(msg, spec) if spec else decode.navigation(msg, msgtype)
             yield sample
 
     def nav_track(self) -> NavTrack:
@@ -248,17 +277,21 @@ class DiveLog:
 
     def sonar(self, *, start: float | None = None, stop: float | None = None) -> Iterator[SonarPing]:
         topic = self.options.topics.sonar or self.topic_for(Role.SONAR)
-        msgtype = next(c.msgtype for c in self._conns if c.topic == topic)
-        if msgtype not in decode.SONAR_TYPES:
+        msgtype = self.msgtype(topic)
+        spec = self.declared.get(topic)
+        if msgtype not in decode.SONAR_TYPES and spec is None:
             raise IngestError(
                 f"topic {topic} has type {msgtype}, which auvpost cannot decode as sonar",
-                hint=f"supported: {', '.join(decode.SONAR_TYPES)}",
+                hint=f"supported: {', '.join(decode.SONAR_TYPES)}; a driver's own type can be declared in ingest.custom",
             )
+        opts = self.options
         for _, mtype, ts, msg in self.messages([topic], start=start, stop=stop):
             with _malformed(topic, ts):
-                ping = decode.sonar(msg, mtype, convention=self.options.sonar_convention,
-                                    max_range=self.options.sonar_max_range, detector=self.options.returns,
-                                    cloud=self.options.clouds.get(topic, decode.CloudReading.AUTO))
+                if spec is not None:
+                    ping = custom.profile(msg, spec, opts.returns, max_range=opts.sonar_max_range)
+                else:
+                    ping = decode.sonar(msg, mtype, convention=opts.sonar_convention, max_range=opts.sonar_max_range,
+                                        detector=opts.returns, cloud=opts.clouds.get(topic, decode.CloudReading.AUTO))
             yield ping
 
     def tf_tree(self) -> TfTree:

@@ -169,6 +169,7 @@ def sonar(msg: object, msgtype: str, *, convention: SonarConvention, max_range: 
     whose intensity profile has no return has range +inf: it saw nothing out to its range)."""
     kind = msgtype.rsplit("/", 1)[-1]
     frame = msg.header.frame_id
+    profiles = kind in ("ProjectedSonarImage", "RawSonarImage")
     if kind == "LaserScan":
         n = len(msg.ranges)
         angles = msg.angle_min + msg.angle_increment * np.arange(n)
@@ -191,6 +192,7 @@ def sonar(msg: object, msgtype: str, *, convention: SonarConvention, max_range: 
         if groups is not None:  # a scanning sonar's scan line: range bins along a few rays
             dirs, ranges, inten, last_bin = _profile_returns(dirs, ranges, inten, groups, detector)
             limit = min(max_range, last_bin)
+            profiles = True
         elif inten is None:
             inten = np.zeros(len(ranges))
         n = len(ranges)
@@ -243,7 +245,7 @@ def sonar(msg: object, msgtype: str, *, convention: SonarConvention, max_range: 
         ranges = np.where(np.isfinite(ranges) | np.isposinf(ranges), ranges, np.nan)
     return SonarPing(
         t=stamp(msg), frame_id=frame, directions=dirs, ranges=ranges, intensities=inten, valid=valid,
-        angles=angles, time_offsets=offsets, max_range=float(limit),
+        angles=angles, time_offsets=offsets, max_range=float(limit), profiles=profiles,
     )
 
 

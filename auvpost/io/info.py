@@ -6,8 +6,13 @@ import struct
 
 import numpy as np
 
+from auvpost.io import custom
 from auvpost.io.bag import DiveLog
 from auvpost.io.decode import TF_TYPE
+from auvpost.io.msgs import typestore
+from auvpost.io.records import Role
+
+SAMPLED = 1000  # messages of a driver's own type deserialised to see the range of its suggested angle
 
 
 def _raw_stamp(raw: bytes, is_ros2: bool) -> float:
@@ -52,6 +57,38 @@ class _Running:
         self.last_stamp = stamp
 
 
+def _foreign(topic: str, msgtype: str, fielddefs: dict) -> dict:
+    """A driver's own type, known only from the log's definition: its fields and the ingest.custom entry they
+    suggest."""
+    leaves = custom.fields(fielddefs, msgtype)
+    entry: dict = {"fields": [{"path": p, "type": t} for p, t in leaves], "_seen": 0}
+    suggested = custom.suggest(topic, leaves)
+    if suggested is not None:
+        entry["suggested"] = suggested
+    return entry
+
+
+def _observe(entry: dict, msg: object) -> None:
+    """Track the span of a suggested profile's angle field (its unit follows from the span)."""
+    entry["_seen"] += 1
+    path = entry["suggested"].get("angle")
+    if path is None:
+        return
+    value = msg
+    for part in path.split("."):
+        value = getattr(value, part)
+    lo, hi = entry.get("_angles", (float("inf"), float("-inf")))
+    entry["_angles"] = (min(lo, float(value)), max(hi, float(value)))
+
+
+def _angle_unit(span: tuple[float, float]) -> custom.AngleUnit:
+    """The unit an angle's observed span implies: beyond 360 only gradians, beyond 2π degrees, else radians."""
+    extent = max(abs(span[0]), abs(span[1]))
+    if extent > 360.0:
+        return custom.AngleUnit.GRAD
+    return custom.AngleUnit.DEG if extent > 2 * np.pi + 1e-6 else custom.AngleUnit.RAD
+
+
 def log_info(log: DiveLog) -> dict:
     """Summary of an open log, as `auvpost info` prints it (one streaming pass over the raw messages)."""
     reader = log.reader
@@ -61,10 +98,15 @@ def log_info(log: DiveLog) -> dict:
         if (fields := reader.typestore.fielddefs[t.msgtype][1]) and fields[0][1][1] == "std_msgs/msg/Header"
     }
     stats = {t.name: _Running() for t in topics}
+    foreign = {t.name: _foreign(t.name, t.msgtype, reader.typestore.fielddefs) for t in topics
+               if t.role is Role.OTHER and t.msgtype not in typestore().fielddefs}
     for conn, ts, raw in log.raw_messages([t.name for t in topics]):
         rec = ts * 1e-9
         st = stats[conn.topic]
         st.record(rec)
+        entry = foreign.get(conn.topic)
+        if entry and "suggested" in entry and entry["_seen"] < SAMPLED:
+            _observe(entry, reader.deserialize(raw, conn.msgtype))
         if conn.topic in stamped:
             st.stamp(rec, _raw_stamp(raw, reader.is2))
         elif conn.msgtype == TF_TYPE and not conn.topic.endswith("tf_static"):
@@ -80,6 +122,14 @@ def log_info(log: DiveLog) -> dict:
         info.rate_hz = (st.count - 1) / span if span > 0 else 0.0
         out_topics.append({"topic": info.name, "type": info.msgtype, "count": st.count,
                            "rate_hz": round(info.rate_hz, 3), "role": info.role.value})
+        if info.name in foreign:
+            entry = foreign[info.name]
+            entry.pop("_seen", None)
+            span = entry.pop("_angles", None)
+            if span is not None and "suggested" in entry:
+                entry["suggested"]["angle_unit"] = _angle_unit(span).value
+                entry["angle_span"] = [round(v, 4) for v in span]
+            out_topics[-1].update(entry)
         if st.n == 0:
             continue
         role = roles.setdefault(info.role.value, {"topics": [], "_stats": [], "largest_gap_s": 0.0, "non_monotonic": 0})

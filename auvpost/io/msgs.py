@@ -80,19 +80,25 @@ def marine_types() -> dict:
     return types
 
 
+def build_typestore(*, ros1: bool, extra: dict | None = None) -> Typestore:
+    """A new type store: ROS 2 Humble's (or ROS 1 Noetic's, with tf2_msgs/TFMessage, which that store lacks)
+    standard messages, the bundled sonar messages, and any extra types (a driver's own, for writing logs)."""
+    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    types = marine_types()
+    if ros1:
+        types.update(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"))
+    types.update(extra or {})
+    store.register(types)
+    return store
+
+
 @lru_cache(maxsize=None)
 def typestore() -> Typestore:
-    """ROS 2 Humble's standard messages plus the bundled sonar messages (also the fallback for ROS 1 logs)."""
-    store = get_typestore(Stores.ROS2_HUMBLE)
-    store.register(marine_types())
-    return store
+    """The store auvpost reads with (also the fallback for ROS 1 logs without definitions) and writes ROS 2 logs with."""
+    return build_typestore(ros1=False)
 
 
 @lru_cache(maxsize=None)
 def typestore_ros1() -> Typestore:
-    """ROS 1 Noetic's standard messages plus the sonar messages and tf2_msgs/TFMessage (not in that store), for writing ROS 1 bags."""
-    store = get_typestore(Stores.ROS1_NOETIC)
-    types = marine_types()
-    types.update(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"))
-    store.register(types)
-    return store
+    """The store auvpost writes ROS 1 bags with."""
+    return build_typestore(ros1=True)

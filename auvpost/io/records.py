@@ -57,6 +57,7 @@ class SonarPing:
     angles: np.ndarray  # (N,) rad
     time_offsets: np.ndarray  # (N,) s
     max_range: float = float("inf")
+    profiles: bool = False  # its beams' returns were found along intensity profiles (scanning or imaging sonar)
 
     @property
     def beam_count(self) -> int:

@@ -45,6 +45,10 @@ class TfTree:
             seen.add(frame)
         return frame, acc
 
+    def place(self, frame: str, t: float = float("inf")) -> tuple[str, np.ndarray]:
+        """(root frame, T_root←frame): where the tree puts a frame, e.g. a fixed sonar head in the world frame."""
+        return self._to_root(frame.lstrip("/"), t)
+
     def lookup(self, target: str, source: str, t: float = float("inf")) -> np.ndarray:
         """4 × 4 transform taking points in ``source`` into ``target`` at time t."""
         target_root, root_from_target = self._to_root(target.lstrip("/"), t)

@@ -11,7 +11,7 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
 
 from auvpost.io.errors import IngestError
-from auvpost.io.msgs import typestore, typestore_ros1
+from auvpost.io.msgs import build_typestore, typestore, typestore_ros1
 
 
 class LogFormat(StrEnum):
@@ -29,7 +29,8 @@ class LogWriter:
     The log is written under a temporary name and renamed on a clean close, so a crash leaves no half log.
     """
 
-    def __init__(self, path: Path, fmt: LogFormat) -> None:
+    def __init__(self, path: Path, fmt: LogFormat, *, types: dict | None = None) -> None:
+        """types: message definitions beyond the standard and sonar ones (a driver's own), written into the log."""
         self.path = Path(path)
         self.fmt = fmt
         if self.path.exists():
@@ -37,7 +38,10 @@ class LogWriter:
         self._tmp = self.path.with_name(f".{self.path.name}.partial")
         if self._tmp.exists():
             shutil.rmtree(self._tmp) if self._tmp.is_dir() else self._tmp.unlink()
-        self.store = typestore_ros1() if fmt is LogFormat.BAG else typestore()
+        if types:
+            self.store = build_typestore(ros1=fmt is LogFormat.BAG, extra=types)
+        else:
+            self.store = typestore_ros1() if fmt is LogFormat.BAG else typestore()
         if fmt is LogFormat.BAG:
             self._writer = Writer1(self._tmp)
         else:

@@ -16,7 +16,7 @@ from auvpost.io.objects import load_objects
 from auvpost.io.records import Role
 from auvpost.io.workspace import StepResult, Workspace, write_json
 from auvpost.mapping.errors import MappingError
-from auvpost.mapping.rays import RayStats, dive_rays
+from auvpost.mapping.rays import RayStats, dive_rays, sonar_poses
 from auvpost.mapping.store import save_map
 from auvpost.mapping.terrain import (COVERAGE_INTERPOLATED, COVERAGE_SOUNDED, SoundingGrid, detect_objects,
                                      gridded_elevation, information_map, match_detections)
@@ -34,15 +34,15 @@ def build_voxel_map(log: DiveLog, config: Config) -> tuple[VoxelMap, SoundingGri
     vm = VoxelMap(mc.resolution, SensorModel.from_probabilities(mc.p_hit, mc.p_miss, mc.clamp_min, mc.clamp_max))
     soundings = SoundingGrid(mc.resolution)
     stats = RayStats()
-    track = None if mc.static_pose is not None else log.nav_track()
-    frame = "static" if track is None else (track.frame or "map")
+    navigated = mc.static_pose is None and log.topic_for(Role.NAVIGATION, required=False) is not None
+    track = log.nav_track() if navigated else None
+    poses, frame = sonar_poses(log, mc, track=track, body_frame=log.options.body_frame)
     if frame.endswith("_ned"):
         frame = frame[:-4] + "_enu"
     sonar_topic = log.options.topics.sonar or log.topic_for(Role.SONAR)
     total = sum(t.count for t in log.topics() if t.name == sonar_topic)
     with progress("mapping pings", total=total) as advance:
-        for pings, rays in dive_rays(log, mc, stats, track=track, body_frame=log.options.body_frame,
-                                     batch_size=PINGS_PER_BATCH):
+        for pings, rays in dive_rays(log, mc, stats, poses, batch_size=PINGS_PER_BATCH):
             if len(rays.hits):
                 vm.integrate(rays.origins, rays.ends, rays.hits, rays.scan_starts)
                 soundings.add(rays)

@@ -25,8 +25,12 @@ class MapConfig:
     min_object_area: float = 1.0  # m²: smaller high-information regions are noise
     min_object_height: float = 0.3  # m above the surrounding seabed
     static_pose: list[float] | None = None  # x y z qx qy qz qw of a fixed-mount sonar (tank, tripod); skips nav
+    aperture_rays: int = 1  # rays across the vertical aperture of a beam read from intensity profiles (scanning,
+    #                         imaging sonar), OctoMap-style, each ending at the beam's return; 1: the centre ray only
+    vertical_aperture_deg: float = 20.0  # full width of that aperture (the sonar's datasheet)
 
     def __post_init__(self) -> None:
-        check_options(self, positive=("resolution", "fill_radius", "max_range", "nav_sigma", "nav_sigma_default", "detection_k"),
+        check_options(self, positive=("resolution", "fill_radius", "max_range", "nav_sigma", "nav_sigma_default", "detection_k",
+                                      "aperture_rays", "vertical_aperture_deg"),
                       non_negative=("min_object_area", "min_object_height"),
                       probability=("p_hit", "p_miss", "clamp_min", "clamp_max", "occupied_threshold", "elevation_threshold"))

@@ -11,6 +11,7 @@ from auvpost.geometry import quat_to_matrix, transform_matrix
 from auvpost.io.nav import GapPolicy, NavTrack
 from auvpost.io.records import SonarPing
 from auvpost.mapping.config import MapConfig
+from auvpost.mapping.errors import MappingError
 
 
 @dataclass
@@ -37,13 +38,14 @@ class RayStats:
 
 
 class PoseSource:
-    """World pose of the sonar frame at beam times: navigation × mounting transform, or a fixed pose."""
+    """World pose of the sonar frame at beam times: navigation × mounting transform, or a fixed pose
+    (world ← sensor, 4 × 4)."""
 
-    def __init__(self, *, track: NavTrack | None, body_from_sensor: np.ndarray | None = None,
-                 static_pose: list[float] | None = None) -> None:
+    def __init__(self, *, track: NavTrack | None = None, body_from_sensor: np.ndarray | None = None,
+                 fixed: np.ndarray | None = None) -> None:
         self.track = track
         self.body_from_sensor = body_from_sensor if body_from_sensor is not None else np.eye(4)
-        self.static = None if static_pose is None else transform_matrix(np.asarray(static_pose[:3]), np.asarray(static_pose[3:7]))
+        self.static = fixed
 
     def at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(R_world←sensor (N, 3, 3), sensor origin (N, 3), covered (N,))."""
@@ -56,12 +58,34 @@ class PoseSource:
         return r_wb @ r_bs, pos + r_wb @ t_bs, ok
 
 
+def aperture_fan(ping: SonarPing, rays: int, aperture: float) -> SonarPing:
+    """The ping with each beam spread into `rays` rays across its vertical aperture (rad, full width), each with
+    the beam's range: the spread is normal to the beams' fan plane (a lone beam's: towards the sensor's z axis)."""
+    d = ping.directions
+    if len(d) > 2:
+        normal = np.linalg.svd(d, full_matrices=False)[2][-1]
+    else:
+        normal = np.array([0.0, 0.0, 1.0])
+    across = normal[None, :] - (d @ normal)[:, None] * d
+    length = np.linalg.norm(across, axis=1, keepdims=True)
+    across = np.where(length > 1e-9, across / np.maximum(length, 1e-12), [1.0, 0.0, 0.0])
+    e = np.linspace(-aperture / 2, aperture / 2, rays)
+    dirs = (np.cos(e)[None, :, None] * d[:, None, :] + np.sin(e)[None, :, None] * across[:, None, :]).reshape(-1, 3)
+    rep = lambda a: np.repeat(a, rays)  # noqa: E731
+    return SonarPing(ping.t, ping.frame_id, dirs, rep(ping.ranges), rep(ping.intensities), rep(ping.valid),
+                     rep(ping.angles), rep(ping.time_offsets), ping.max_range, ping.profiles)
+
+
 def ping_rays(pings: list[SonarPing], poses: PoseSource, config: MapConfig, stats: RayStats) -> RayBatch:
-    """Rays of a batch of pings; every beam uses the pose at stamp + its time offset."""
+    """Rays of a batch of pings; every beam uses the pose at stamp + its time offset. Beams from intensity
+    profiles fan out across their vertical aperture when config.aperture_rays > 1."""
     origins, ends, hits, starts = [], [], [], [0]
+    fan = config.aperture_rays > 1
     for ping in pings:
         stats.pings += 1
         stats.beams += ping.beam_count
+        if fan and ping.profiles:
+            ping = aperture_fan(ping, config.aperture_rays, np.deg2rad(config.vertical_aperture_deg))
         stats.first_t = min(stats.first_t, ping.t)
         stats.last_t = max(stats.last_t, ping.t)
         r = ping.ranges
@@ -93,17 +117,31 @@ def ping_rays(pings: list[SonarPing], poses: PoseSource, config: MapConfig, stat
     return RayBatch(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, bool), np.array(starts))
 
 
-def dive_rays(log, config: MapConfig, stats: RayStats, *, track: NavTrack | None, body_frame: str,
+def sonar_poses(log, config: MapConfig, *, track: NavTrack | None, body_frame: str) -> tuple[PoseSource, str]:
+    """Where the sonar is at every beam time, and the name of that world frame: the navigation track with the
+    sonar's mount from TF; else config.static_pose; else the fixed pose at which TF places the sonar's frame (a
+    head on a tank's or a tripod's mount, logged on /tf_static)."""
+    first = next(log.sonar(), None)
+    if first is None:
+        raise MappingError(f"the sonar topic of {log.path} has no messages", hint="name another with --sonar-topic")
+    if track is not None:
+        return PoseSource(track=track, body_from_sensor=log.tf_tree().lookup(body_frame, first.frame_id)), track.frame or "map"
+    if config.static_pose is not None:
+        pose = np.asarray(config.static_pose, float)
+        return PoseSource(fixed=transform_matrix(pose[:3], pose[3:7])), "static"
+    root, world_from_sensor = log.tf_tree().place(first.frame_id)
+    if root == first.frame_id.lstrip("/"):
+        raise MappingError(f"{log.path} has no navigation topic, and its TF does not place the sonar frame "
+                           f"'{first.frame_id}' in a world frame",
+                           hint="name the navigation with --nav-topic, give the fixed pose with --static-pose, "
+                                "or log the sonar's mount on /tf_static")
+    return PoseSource(fixed=world_from_sensor), root
+
+
+def dive_rays(log, config: MapConfig, stats: RayStats, poses: PoseSource, *,
               batch_size: int = 32) -> Iterator[tuple[int, RayBatch]]:
-    """(pings in the batch, their rays) for every sonar ping of an open DiveLog: poses from the navigation track
-    and the sonar's mount in the TF tree, or from config.static_pose when track is None."""
-    poses: PoseSource | None = None
+    """(pings in the batch, their rays) for every sonar ping of an open DiveLog, placed by poses."""
     for batch in batched(log.sonar(), batch_size):
-        if poses is None:
-            if track is None:
-                poses = PoseSource(track=None, static_pose=config.static_pose)
-            else:
-                poses = PoseSource(track=track, body_from_sensor=log.tf_tree().lookup(body_frame, batch[0].frame_id))
         yield len(batch), ping_rays(batch, poses, config, stats)
 
 

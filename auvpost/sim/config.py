@@ -13,6 +13,7 @@ class SceneKind(StrEnum):
     MANIFOLD = "manifold"  # a subsea manifold several metres across on a gently sloping seabed
     FLAT = "flat"  # a low object lying on the seabed
     BREAKWATER = "breakwater"  # three 12 × 12 × 8 m blocks, as in the paper's simulation
+    TANK = "tank"  # a 10 × 8 × 4 m test tank with objects on its floor, a scanning sonar head on a fixed mount
 
 
 class SonarMessage(StrEnum):
@@ -37,6 +38,40 @@ class MbesConfig:
     def __post_init__(self) -> None:
         check_options(self, positive=("beams", "swath_deg", "rate", "max_range"),
                       non_negative=("range_noise", "range_noise_rel", "dropout", "flagged"))
+
+
+class ScanMessage(StrEnum):
+    """How the scanning sonar's driver logs a scan line (one point per range bin along the beam)."""
+
+    POINTCLOUD2 = "pointcloud2"  # sensor_msgs/PointCloud2 with an intensity field
+    POINTCLOUD = "pointcloud"  # sensor_msgs/PointCloud with an intensity channel
+    CUSTOM = "custom"  # the driver's own message (sim.scanning.SCAN_LINE_TYPE), its definition in the log
+
+
+@dataclass
+class ScanningSonarConfig:
+    """A mechanical scanning sonar head (a 1 MHz profiling head of the Imagenex 881A / Tritech SeaKing class)."""
+
+    steps_per_turn: int = 400  # head steps per revolution (one gradian each)
+    turns: float = 2.0
+    rate: float = 20.0  # scan lines per second
+    range: float = 10.0  # m: the far edge of the last bin
+    bins: int = 200
+    horizontal_beamwidth_deg: float = 1.0  # −3 dB, full width
+    vertical_aperture_deg: float = 20.0  # full width
+    echo_level: float = 150.0  # intensity of a wall at normal incidence filling the beam (after the driver's TVG)
+    noise: float = 3.0  # Rayleigh σ of the noise floor
+    ringdown: float = 220.0  # intensity at the head, decaying over ringdown_length
+    ringdown_length: float = 0.12  # m
+    multipath: float = 0.3  # amplitude of the echo at twice a return's range (head → wall → head → wall)
+    message: ScanMessage = ScanMessage.POINTCLOUD2
+    mount_xyz: list[float] = field(default_factory=lambda: [0.4, -0.3, -2.0])  # head in the tank frame
+    mount_yaw_deg: float = 15.0  # head's x axis from the tank's x axis
+
+    def __post_init__(self) -> None:
+        check_options(self, positive=("steps_per_turn", "turns", "rate", "range", "bins", "horizontal_beamwidth_deg",
+                                      "vertical_aperture_deg", "echo_level", "ringdown_length"),
+                      non_negative=("noise", "ringdown", "multipath"))
 
 
 @dataclass
@@ -97,6 +132,7 @@ class SimConfig:
     object_yaw_sigma_deg: float = 2.0
     extra_mesh: str | None = None  # PLY/OBJ placed as an extra object at the scene's free spot
     mbes: MbesConfig = field(default_factory=MbesConfig)
+    scanning_sonar: ScanningSonarConfig = field(default_factory=ScanningSonarConfig)  # the tank scene's head
     camera: CameraConfig = field(default_factory=CameraConfig)
     nav: NavConfig = field(default_factory=NavConfig)
 

@@ -17,12 +17,14 @@ from auvpost.io.records import NavSample, SonarPing, Transform
 from auvpost.io.workspace import dumps
 from auvpost.io.writer import LogWriter
 from auvpost.progress import progress
-from auvpost.sim.config import SimConfig, SonarMessage
+from auvpost.sim.config import SceneKind, ScanMessage, SimConfig, SonarMessage
 from auvpost.sim.errors import SimulationError
 from auvpost.sim.mission import build_trajectory
 from auvpost.sim.navigation import depth_to_pressure, simulate_navigation, truth_track
 from auvpost.sim.scene import Scene, build_scene
-from auvpost.sim.sensors import MBES_MOUNT_QUAT, RayScene, StereoRenderer, mbes_angles, mbes_directions, simulate_ping
+from auvpost.sim.scanning import SCAN_LINE_TYPE, ScanningSonar, bin_centres, scan_line_types
+from auvpost.sim.sensors import (MBES_MOUNT_QUAT, SOUND_SPEED, RayScene, StereoRenderer, mbes_angles, mbes_directions,
+                                 simulate_ping)
 
 WORLD = "map"
 BODY = "base_link"
@@ -50,10 +52,16 @@ def simulate(config: SimConfig, out: Path) -> Path:
     stage.mkdir(parents=True)
     try:
         scene = build_scene(config)
-        traj = build_trajectory(scene, config, config.mbes.swath_deg / 2)
-        nav = simulate_navigation(traj, config.nav, config.seed)
-        sensor_times = _write_log(stage / config.format.log_name(), scene, traj, nav, config)
-        _write_truth(stage / "truth", scene, traj, sensor_times)
+        if config.scene is SceneKind.TANK:
+            times, world_from_head = _write_tank_log(stage / config.format.log_name(), scene, config)
+            pos = np.broadcast_to(world_from_head[:3, 3], (len(times), 3))
+            quat = np.broadcast_to(matrix_to_quat(world_from_head[:3, :3]), (len(times), 4))
+        else:
+            traj = build_trajectory(scene, config, config.mbes.swath_deg / 2)
+            nav = simulate_navigation(traj, config.nav, config.seed)
+            times = _write_log(stage / config.format.log_name(), scene, traj, nav, config)
+            pos, quat, _ = truth_track(traj).interpolate(times)
+        _write_truth(stage / "truth", scene, times, pos, quat)
         _write_objects(stage / "objects.yaml", scene, config)
         if out.exists():
             out.rmdir()
@@ -158,9 +166,48 @@ def _write_ping(w: LogWriter, config: SimConfig, ping, angles: np.ndarray, sonar
     w.write("/mbes/detections" if config.mbes.message is SonarMessage.DETECTIONS else "/mbes/points", msgtype, t_rec, msg)
 
 
-def _write_truth(folder: Path, scene: Scene, traj, times: np.ndarray) -> None:
+def _write_tank_log(path: Path, scene: Scene, config: SimConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The tank dive: the head's fixed pose on /tf_static (map ← sonar), then its scan lines in the configured
+    encoding; returns (scan-line times, world ← head)."""
+    cfg = config.scanning_sonar
+    yaw = np.deg2rad(cfg.mount_yaw_deg)
+    world_from_head = np.eye(4)
+    world_from_head[:3, :3] = [[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]]
+    world_from_head[:3, 3] = cfg.mount_xyz
+    head = ScanningSonar(RayScene(scene), cfg, world_from_head)
+    steps = int(round(cfg.turns * cfg.steps_per_turn))
+    times = np.arange(steps) / cfg.rate
+    bins = bin_centres(cfg)
+    custom = cfg.message is ScanMessage.CUSTOM
+    with LogWriter(path, config.format, types=scan_line_types() if custom else None) as w, \
+            progress("simulating scan lines", total=steps) as advance:
+        mount = Transform(WORLD, "sonar", world_from_head[:3, 3].copy(), matrix_to_quat(world_from_head[:3, :3]))
+        w.write("/tf_static", "tf2_msgs/msg/TFMessage", 0.0, encode.tf_message(w, [mount], 0.0))
+        for i, t in enumerate(times):
+            advance(1)
+            inten = head.profile(i, np.random.default_rng([config.seed, 7, i]))
+            t_rec = float(t + LATENCY["sonar"])
+            if custom:
+                msg = w.msg(SCAN_LINE_TYPE, header=w.header(float(t), "sonar"),
+                            head_angle=np.float32(400.0 * (i % cfg.steps_per_turn) / cfg.steps_per_turn),
+                            range=np.float32(cfg.range), sound_speed=np.float32(SOUND_SPEED), gain=np.float32(0.5),
+                            data=inten)
+                w.write("/sonar/scan_line", SCAN_LINE_TYPE, t_rec, msg)
+                continue
+            a = head.angle(i)
+            n = len(bins)
+            ping = SonarPing(float(t), "sonar", np.tile([np.cos(a), np.sin(a), 0.0], (n, 1)), bins,
+                             inten.astype(float), np.ones(n, bool), np.full(n, a), np.zeros(n), cfg.range)
+            if cfg.message is ScanMessage.POINTCLOUD:
+                w.write("/sonar/scan_line", "sensor_msgs/msg/PointCloud", t_rec, encode.point_cloud(w, ping))
+            else:
+                w.write("/sonar/scan_line", "sensor_msgs/msg/PointCloud2", t_rec, encode.point_cloud2(w, ping))
+    return times, world_from_head
+
+
+def _write_truth(folder: Path, scene: Scene, times: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> None:
+    """The true track (body poses at the sensor times), the scene and each object as meshes, objects.json."""
     folder.mkdir()
-    pos, quat, _ = truth_track(traj).interpolate(times)
     with (folder / "trajectory.csv").open("w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(["t", "x", "y", "z", "qx", "qy", "qz", "qw"])

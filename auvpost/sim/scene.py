@@ -79,6 +79,20 @@ class SceneObject:
         return float(np.asarray(self.world_mesh().vertices)[:, 2].max() - self.position[2])
 
 
+class FlatFloor:
+    """A level floor at a depth (a test tank's)."""
+
+    def __init__(self, depth: float) -> None:
+        self.depth = depth
+
+    def height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return np.full(np.broadcast(np.asarray(x), np.asarray(y)).shape, self.depth)
+
+    def mesh(self, extent: tuple[float, float, float, float]) -> o3d.geometry.TriangleMesh:
+        x0, x1, y0, y1 = extent
+        return box((x1 - x0, y1 - y0, 0.2), (x0, y0, self.depth - 0.2))
+
+
 class Seabed:
     """A gentle height field z(x, y): two long swells, a slope and multi-octave roughness."""
 
@@ -158,6 +172,18 @@ def _flat(oid: str, position: np.ndarray, yaw: float) -> SceneObject:
                        [{"id": "lid", "position": [1.0, 0.1, 0.7], "cp_set": "A"}])
 
 
+def _pile(oid: str, position: np.ndarray, yaw: float) -> SceneObject:
+    return SceneObject(oid, "pile", position, yaw, [(cylinder(0.25, 3.0, (0.0, 0.0, 1.5), "z"), STEEL)], {}, [])
+
+
+def _frame(oid: str, position: np.ndarray, yaw: float) -> SceneObject:
+    return SceneObject(oid, "frame", position, yaw, [(box((1.0, 0.6, 2.8), (-0.5, -0.3, 0.0)), YELLOW)], {}, [])
+
+
+def _spool(oid: str, position: np.ndarray, yaw: float) -> SceneObject:
+    return SceneObject(oid, "spool", position, yaw, [(cylinder(0.2, 2.0, (0.0, 0.0, 0.2), "x"), STEEL)], {}, [])
+
+
 def _block(oid: str, position: np.ndarray, yaw: float) -> SceneObject:
     size, lo = (12.0, 12.0, 8.0), (-6.0, -6.0, 0.0)
     cps = box_top_corners(size, lo)
@@ -170,13 +196,15 @@ class Scene:
     kind: SceneKind
     seed: int
     extent: tuple[float, float, float, float]  # x0, x1, y0, y1 of the survey area, m
-    seabed: Seabed
+    seabed: Seabed | FlatFloor
     objects: list[SceneObject]
     extra: list[tuple[o3d.geometry.TriangleMesh, int]] = field(default_factory=list)
+    margin: float = 30.0  # m of seabed around the survey area
 
     def seabed_mesh(self) -> o3d.geometry.TriangleMesh:
         x0, x1, y0, y1 = self.extent
-        return self.seabed.mesh((x0 - 30, x1 + 30, y0 - 30, y1 + 30))
+        m = self.margin
+        return self.seabed.mesh((x0 - m, x1 + m, y0 - m, y1 + m))
 
     def parts(self) -> list[tuple[o3d.geometry.TriangleMesh, int]]:
         """Every mesh of the scene with its material, seabed first."""
@@ -233,12 +261,35 @@ def build_scene(config: SimConfig) -> Scene:
             _place(seabed, f"block_{i + 1}", _block, (x + rng.uniform(-1, 1), y + rng.uniform(-1, 1)), rng.uniform(-10, 10), 8.5)
             for i, (x, y) in enumerate([(-20.0, -4.0), (0.0, 5.0), (20.0, -3.0)])
         ]
+    elif config.scene is SceneKind.TANK:
+        return _tank(rng, config.seed)
     else:  # pragma: no cover
         raise SimulationError(f"unknown scene {config.scene}")
     scene = Scene(config.scene, config.seed, extent, seabed, objects)
     if config.extra_mesh:
         scene.extra.append((_load_extra(config.extra_mesh, scene), STEEL))
     return scene
+
+
+TANK_HALF = (5.0, 4.0)  # m: the tank's inner half length and width; its water 4 m deep, the surface at z = 0
+TANK_DEPTH = 4.0
+
+
+def _tank(rng: np.random.Generator, seed: int) -> Scene:
+    """A test tank: concrete floor and walls, a pile and a frame standing through the scanning plane at mid-depth,
+    a spool lying on the floor; their places and headings vary with the seed."""
+    hx, hy = TANK_HALF
+    floor = FlatFloor(-TANK_DEPTH)
+    walls = [box((0.2, 2 * hy + 0.4, TANK_DEPTH + 0.5), (sx * hx + (sx - 1) * 0.1, -hy - 0.2, -TANK_DEPTH - 0.2))
+             for sx in (-1, 1)]
+    walls += [box((2 * hx, 0.2, TANK_DEPTH + 0.5), (-hx, sy * hy + (sy - 1) * 0.1, -TANK_DEPTH - 0.2)) for sy in (-1, 1)]
+    jitter = lambda: rng.uniform(-0.4, 0.4, 2)  # noqa: E731
+    objects = [
+        builder(oid, np.array([*(np.array(xy) + jitter()), -TANK_DEPTH]), np.deg2rad(rng.uniform(-40, 40)))
+        for oid, builder, xy in (("pile_1", _pile, (2.6, 1.8)), ("frame_1", _frame, (-2.4, -1.6)),
+                                 ("spool_1", _spool, (1.5, -2.4)))
+    ]
+    return Scene(SceneKind.TANK, seed, (-hx, hx, -hy, hy), floor, objects, [(w, CONCRETE) for w in walls], margin=0.0)
 
 
 def _load_extra(path: str, scene: Scene) -> o3d.geometry.TriangleMesh:

@@ -1,13 +1,10 @@
-"""A mechanical scanning sonar in a tank, logged as intensity profiles (one point per range bin along the beam):
-mapped, its four walls — not a solid disc of every bin — in either point-cloud encoding."""
+"""Point clouds as intensity profiles (one point per range bin along the beam): how ingest.clouds overrides the
+automatic reading, and bad profiles. The simulated tank's maps are scored in test_tank.py."""
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import open3d as o3d
-import pytest
 
 from auvpost.io import encode
 from auvpost.io.records import SonarPing
@@ -51,44 +48,6 @@ def _tank_log(path, kind: str, *, nan_at: int | None = None):
             msg = encode.point_cloud2(w, ping) if kind == "PointCloud2" else encode.point_cloud(w, ping)
             w.write("/sonar/scan_line", f"sensor_msgs/msg/{kind}", i * 0.1, msg)
     return path
-
-
-@pytest.fixture(scope="module")
-def tank_maps(tmp_path_factory):
-    root = tmp_path_factory.mktemp("tank")
-    out = {}
-    for kind in ("PointCloud2", "PointCloud"):
-        log = _tank_log(root / f"{kind}.mcap", kind)
-        ws = root / f"ws_{kind}"
-        result = run_cli("map", log, "--out", ws, "--static-pose", "0 0 -1 0 0 0 1", "--resolution", "0.05")
-        assert result.exit_code == 0, result.stderr
-        out[kind] = ws / "map"
-    return out
-
-
-@pytest.mark.parametrize("kind", ["PointCloud2", "PointCloud"])
-def test_a_scanning_sonar_maps_the_walls_not_a_disc(tank_maps, kind):
-    m = tank_maps[kind]
-    summary = json.loads((m / "summary.json").read_text())
-    assert summary["beams"] == STEPS and summary["beams_hit"] == STEPS  # one beam per scan line, each a wall
-    pts = np.asarray(o3d.io.read_point_cloud(str(m / "occupied.ply")).points)
-    res = summary["resolution"]
-    to_wall = np.min(np.abs(np.abs(pts[:, :2]) - HALF), axis=1)
-    assert np.mean(to_wall <= res) >= 0.95  # on the walls, within a voxel
-    assert np.mean(np.all(np.abs(pts[:, :2]) < HALF - 2 * res, axis=1)) < 0.02  # none in the free water
-    # the scanned band of the walls: the ring at the head's depth, cell by cell around the perimeter
-    s = np.arange(-1.0, 1.0, res / 2)
-    perimeter = np.concatenate([np.column_stack([s * HALF[0], np.full_like(s, sy * HALF[1])]) for sy in (-1, 1)]
-                               + [np.column_stack([np.full_like(s, sx * HALF[0]), s * HALF[1]]) for sx in (-1, 1)])
-    occupied = {tuple(c) for c in np.floor(pts[:, :2] / res).astype(int)}
-    seen = [any((int(np.floor(x / res)) + dx, int(np.floor(y / res)) + dy) in occupied for dx in (-1, 0, 1)
-                for dy in (-1, 0, 1)) for x, y in perimeter]
-    assert np.mean(seen) >= 0.9
-
-
-def test_both_encodings_give_the_same_map(tank_maps):
-    a, b = (np.asarray(o3d.io.read_point_cloud(str(tank_maps[k] / "occupied.ply")).points) for k in tank_maps)
-    assert len(a) == len(b) and np.allclose(np.sort(a, axis=0), np.sort(b, axis=0), atol=1e-6)
 
 
 def test_nan_intensity_in_a_profile_is_one_clear_line(tmp_path):
