@@ -131,6 +131,7 @@ def simulate(
     beams: Annotated[Optional[int], typer.Option(help="MBES beams per ping.")] = None,
     ping_rate: Annotated[Optional[float], typer.Option(help="MBES pings per second.")] = None,
     no_photo: Annotated[bool, typer.Option("--no-photo", help="Survey only, no stereo photo passes.")] = False,
+    imaging_sonar: Annotated[bool, typer.Option("--imaging-sonar", help="Log a forward-looking imaging sonar too.")] = False,
     extra_mesh: Annotated[Optional[Path], typer.Option(help="PLY/OBJ mesh placed as an extra object.")] = None,
     config: ConfigOpt = None,
 ) -> None:
@@ -152,6 +153,8 @@ def simulate(
         sim["mbes"] = mbes
     if scan_message is not None:
         sim["scanning_sonar"] = {"message": scan_message}
+    if imaging_sonar:
+        sim["imaging_sonar"] = {"enabled": True}
     cfg = load_config(config_file=config, overrides={"sim": sim})
     path = run_simulation(cfg.sim, out)
     typer.echo(str(path))

@@ -209,7 +209,9 @@ class DiveLog:
         return [TopicInfo(name=t, msgtype=types[t], count=counts[t], role=self.roles[t]) for t in sorted(counts)]
 
     def topic_for(self, role: Role, *, required: bool = True) -> str | None:
-        names = sorted(t for t, r in self.roles.items() if r is role)
+        """The topic of a role (of several sonars, a bathymetric one before an imaging sonar's images)."""
+        names = sorted((t for t, r in self.roles.items() if r is role),
+                       key=lambda t: (role is Role.SONAR and self.msgtype(t) in decode.IMAGING_SONAR_TYPES, t))
         if names:
             return names[0]
         if required:

@@ -31,6 +31,7 @@ SONAR_TYPES = (
     "marine_acoustic_msgs/msg/RawSonarImage",
     "acoustic_msgs/msg/RawSonarImage",
 )
+IMAGING_SONAR_TYPES = SONAR_TYPES[-4:]  # images of intensities: their returns less sure than an MBES's detections
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
 CAMERA_INFO_TYPE = "sensor_msgs/msg/CameraInfo"
 TF_TYPE = "tf2_msgs/msg/TFMessage"
@@ -65,11 +66,26 @@ class ReturnDetector:
 
     blanking: float = 0.5  # m: the transducer's ring-down; nearer bins are not returns
     threshold: float | None = None  # intensity a return must exceed; None: the profile's own noise floor
-    noise_k: float = 5.0  # the noise floor: median + k · 1.4826 · MAD of the profile's bins past the blanking
+    noise_k: float = 5.0  # the noise floor: median + k · 1.4826 · MAD of the bins ahead of the echo (first_returns)
     min_run: int = 2  # consecutive bins above the threshold (a speckle spike is one bin)
 
     def __post_init__(self) -> None:
         check_options(self, positive=("noise_k", "min_run"), non_negative=("blanking", "threshold"))
+
+
+NOISE_MIN_BINS = 8  # bins a noise floor is measured over
+
+
+def _noise_floor(p: np.ndarray, k: float) -> np.ndarray:
+    """Per profile (rows of bins past the blanking): median + k · 1.4826 · MAD of the water ahead of its echo — the
+    bins before the first that reaches half the profile's peak — or of all its bins where fewer than NOISE_MIN_BINS
+    lie ahead (a profile of noise alone). An imaging sonar's seabed echo fills most of a beam's bins, so a floor over
+    the whole profile would sit inside the echo."""
+    ahead = np.argmax(p >= 0.5 * p.max(axis=1, keepdims=True), axis=1)
+    window = np.where(ahead >= NOISE_MIN_BINS, ahead, p.shape[1])
+    sample = np.where(np.arange(p.shape[1])[None, :] < window[:, None], p, np.nan)
+    median = np.nanmedian(sample, axis=1)
+    return median + k * 1.4826 * np.nanmedian(np.abs(sample - median[:, None]), axis=1)
 
 
 def first_returns(profiles: np.ndarray, bin_ranges: np.ndarray, detector: ReturnDetector) -> tuple[np.ndarray, np.ndarray]:
@@ -86,8 +102,7 @@ def first_returns(profiles: np.ndarray, bin_ranges: np.ndarray, detector: Return
     if detector.threshold is not None:
         threshold = np.full(beams, detector.threshold)
     else:
-        median = np.median(p, axis=1)
-        threshold = median + detector.noise_k * 1.4826 * np.median(np.abs(p - median[:, None]), axis=1)
+        threshold = _noise_floor(p, detector.noise_k)
     above = (p > threshold[:, None]).astype(np.int32)
     counts = np.cumsum(np.pad(above, ((0, 0), (1, 0))), axis=1)
     starts = (counts[:, run:] - counts[:, :-run]) == run  # bins i..i+run-1 all above
@@ -169,7 +184,7 @@ def sonar(msg: object, msgtype: str, *, convention: SonarConvention, max_range: 
     whose intensity profile has no return has range +inf: it saw nothing out to its range)."""
     kind = msgtype.rsplit("/", 1)[-1]
     frame = msg.header.frame_id
-    profiles = kind in ("ProjectedSonarImage", "RawSonarImage")
+    along_profiles = kind in ("ProjectedSonarImage", "RawSonarImage")
     if kind == "LaserScan":
         n = len(msg.ranges)
         angles = msg.angle_min + msg.angle_increment * np.arange(n)
@@ -192,7 +207,7 @@ def sonar(msg: object, msgtype: str, *, convention: SonarConvention, max_range: 
         if groups is not None:  # a scanning sonar's scan line: range bins along a few rays
             dirs, ranges, inten, last_bin = _profile_returns(dirs, ranges, inten, groups, detector)
             limit = min(max_range, last_bin)
-            profiles = True
+            along_profiles = True
         elif inten is None:
             inten = np.zeros(len(ranges))
         n = len(ranges)
@@ -245,8 +260,16 @@ def sonar(msg: object, msgtype: str, *, convention: SonarConvention, max_range: 
         ranges = np.where(np.isfinite(ranges) | np.isposinf(ranges), ranges, np.nan)
     return SonarPing(
         t=stamp(msg), frame_id=frame, directions=dirs, ranges=ranges, intensities=inten, valid=valid,
-        angles=angles, time_offsets=offsets, max_range=float(limit), profiles=profiles,
+        angles=angles, time_offsets=offsets, max_range=float(limit), profiles=along_profiles,
+        aperture=_vertical_aperture(msg) if along_profiles and hasattr(msg, "ping_info") else float("nan"),
     )
+
+
+def _vertical_aperture(msg: object) -> float:
+    """rad: an imaging sonar's vertical aperture, its beams' median tx beamwidth (NaN where the message has none)."""
+    widths = np.asarray(msg.ping_info.tx_beamwidths, float)
+    widths = widths[np.isfinite(widths) & (widths > 0)]
+    return float(np.median(widths)) if len(widths) else float("nan")
 
 
 _PC2_DTYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}

@@ -93,10 +93,18 @@ def point_cloud(w: LogWriter, ping: SonarPing) -> object:
 def projected_sonar_image(w: LogWriter, ping: SonarPing, *, bin_size: float = 0.05, package: str = "marine_acoustic_msgs") -> object:
     """A ping → ProjectedSonarImage: one echo per beam (_echo_image), bins from 0 m."""
     bins = np.arange(0.0, _echo_extent(ping, bin_size), bin_size, dtype=np.float32)
-    info, img = _image_parts(w, package, 1500.0, _echo_image(ping, bins))
-    dirs = [_vec3(w, d) for d in ping.directions]
-    return w.msg(f"{package}/msg/ProjectedSonarImage", header=w.header(ping.t, ping.frame_id), ping_info=info,
-                 beam_directions=dirs, ranges=bins, image=img)
+    return sonar_image(w, ping.t, ping.frame_id, ping.directions, bins, _echo_image(ping, bins), package=package)
+
+
+def sonar_image(w: LogWriter, t: float, frame_id: str, directions: np.ndarray, bins: np.ndarray, data: np.ndarray, *,
+                package: str = "marine_acoustic_msgs", vertical_aperture: float | None = None) -> object:
+    """A ProjectedSonarImage of uint8 intensities data (bins, beams), beams along directions (beams, 3), bins at
+    ranges bins (m); the beams' vertical aperture (rad) as their tx beamwidths when given."""
+    info, img = _image_parts(w, package, 1500.0, data)
+    if vertical_aperture is not None:
+        info.tx_beamwidths = np.full(len(directions), vertical_aperture, np.float32)
+    return w.msg(f"{package}/msg/ProjectedSonarImage", header=w.header(t, frame_id), ping_info=info,
+                 beam_directions=[_vec3(w, d) for d in directions], ranges=np.asarray(bins, np.float32), image=img)
 
 
 def _echo_extent(ping: SonarPing, bin_size: float) -> float:

@@ -58,6 +58,7 @@ class SonarPing:
     time_offsets: np.ndarray  # (N,) s
     max_range: float = float("inf")
     profiles: bool = False  # its beams' returns were found along intensity profiles (scanning or imaging sonar)
+    aperture: float = float("nan")  # rad: the beams' vertical aperture (full width) where the message gives it
 
     @property
     def beam_count(self) -> int:

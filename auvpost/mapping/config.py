@@ -3,8 +3,19 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 
 from auvpost.errors import check_options
+
+
+class Aperture(StrEnum):
+    """Where a beam read from intensity profiles (scanning, imaging sonar) puts its return across its vertical
+    aperture: its first echo comes from the nearest surface anywhere in the aperture."""
+
+    CENTRE = "centre"  # on the beam's axis: right for walls the head faces (a scanning sonar in a tank)
+    LOWER_EDGE = "lower_edge"  # on the aperture's lower edge (the sensor's −z side): right over a seabed below a
+    #                            down-tilted forward-looking sonar, whose nearest point lies on the steepest ray
+    FAN = "fan"  # on aperture_rays rays spread across it, OctoMap-style, the map's free space left to sort them
 
 
 @dataclass
@@ -25,9 +36,9 @@ class MapConfig:
     min_object_area: float = 1.0  # m²: smaller high-information regions are noise
     min_object_height: float = 0.3  # m above the surrounding seabed
     static_pose: list[float] | None = None  # x y z qx qy qz qw of a fixed-mount sonar (tank, tripod); skips nav
-    aperture_rays: int = 1  # rays across the vertical aperture of a beam read from intensity profiles (scanning,
-    #                         imaging sonar), OctoMap-style, each ending at the beam's return; 1: the centre ray only
-    vertical_aperture_deg: float = 20.0  # full width of that aperture (the sonar's datasheet)
+    aperture: Aperture = Aperture.CENTRE  # where along a profile beam's vertical aperture its return is placed
+    aperture_rays: int = 9  # rays across the aperture for Aperture.FAN
+    vertical_aperture_deg: float = 20.0  # its full width where the message does not say (ping_info.tx_beamwidths)
 
     def __post_init__(self) -> None:
         check_options(self, positive=("resolution", "fill_radius", "max_range", "nav_sigma", "nav_sigma_default", "detection_k",

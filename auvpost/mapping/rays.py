@@ -10,7 +10,7 @@ import numpy as np
 from auvpost.geometry import quat_to_matrix, transform_matrix
 from auvpost.io.nav import GapPolicy, NavTrack
 from auvpost.io.records import SonarPing
-from auvpost.mapping.config import MapConfig
+from auvpost.mapping.config import Aperture, MapConfig
 from auvpost.mapping.errors import MappingError
 
 
@@ -58,34 +58,43 @@ class PoseSource:
         return r_wb @ r_bs, pos + r_wb @ t_bs, ok
 
 
-def aperture_fan(ping: SonarPing, rays: int, aperture: float) -> SonarPing:
-    """The ping with each beam spread into `rays` rays across its vertical aperture (rad, full width), each with
-    the beam's range: the spread is normal to the beams' fan plane (a lone beam's: towards the sensor's z axis)."""
+def across_aperture(ping: SonarPing, elevations: np.ndarray) -> SonarPing:
+    """The ping with each beam turned to each of the elevations (rad) across its vertical aperture, keeping its
+    range: normal to the beams' fan plane, positive towards the sensor's +z (a lone beam: towards +z)."""
     d = ping.directions
+    normal = np.array([0.0, 0.0, 1.0])
     if len(d) > 2:
         normal = np.linalg.svd(d, full_matrices=False)[2][-1]
-    else:
-        normal = np.array([0.0, 0.0, 1.0])
+        normal = normal if normal[2] >= 0 else -normal
     across = normal[None, :] - (d @ normal)[:, None] * d
     length = np.linalg.norm(across, axis=1, keepdims=True)
     across = np.where(length > 1e-9, across / np.maximum(length, 1e-12), [1.0, 0.0, 0.0])
-    e = np.linspace(-aperture / 2, aperture / 2, rays)
+    e = np.asarray(elevations, float)
     dirs = (np.cos(e)[None, :, None] * d[:, None, :] + np.sin(e)[None, :, None] * across[:, None, :]).reshape(-1, 3)
-    rep = lambda a: np.repeat(a, rays)  # noqa: E731
+    rep = lambda a: np.repeat(a, len(e))  # noqa: E731
     return SonarPing(ping.t, ping.frame_id, dirs, rep(ping.ranges), rep(ping.intensities), rep(ping.valid),
-                     rep(ping.angles), rep(ping.time_offsets), ping.max_range, ping.profiles)
+                     rep(ping.angles), rep(ping.time_offsets), ping.max_range, ping.profiles, ping.aperture)
+
+
+def aperture_elevations(config: MapConfig, ping: SonarPing) -> np.ndarray | None:
+    """Elevations (rad) across a profile beam's vertical aperture at which config.aperture puts its return (None:
+    on its axis); the aperture's width is the message's where it gives one."""
+    if config.aperture is Aperture.CENTRE or not ping.profiles:
+        return None
+    half = (ping.aperture if np.isfinite(ping.aperture) else np.deg2rad(config.vertical_aperture_deg)) / 2
+    return np.array([-half]) if config.aperture is Aperture.LOWER_EDGE else np.linspace(-half, half, config.aperture_rays)
 
 
 def ping_rays(pings: list[SonarPing], poses: PoseSource, config: MapConfig, stats: RayStats) -> RayBatch:
     """Rays of a batch of pings; every beam uses the pose at stamp + its time offset. Beams from intensity
-    profiles fan out across their vertical aperture when config.aperture_rays > 1."""
+    profiles are placed across their vertical aperture as config.aperture says."""
     origins, ends, hits, starts = [], [], [], [0]
-    fan = config.aperture_rays > 1
     for ping in pings:
         stats.pings += 1
         stats.beams += ping.beam_count
-        if fan and ping.profiles:
-            ping = aperture_fan(ping, config.aperture_rays, np.deg2rad(config.vertical_aperture_deg))
+        elevations = aperture_elevations(config, ping)
+        if elevations is not None:
+            ping = across_aperture(ping, elevations)
         stats.first_t = min(stats.first_t, ping.t)
         stats.last_t = max(stats.last_t, ping.t)
         r = ping.ranges

@@ -222,19 +222,19 @@ def detect_objects(elevation: Grid, info: Grid, config: MapConfig) -> list[Detec
         ground = float(np.median(e[pad][ring]))
         top = float(e[pad][mask].max())
         height = top - ground
-        # the region is the object's outline blurred by the information map's Gaussian: its centroid is
-        # unbiased, its extent is trimmed to the cells that stand above the seabed
+        # the region is the object's outline blurred by the information map's Gaussian, and by whatever blurs the
+        # elevation (an imaging sonar's returns): its extent is trimmed to the cells that stand above the seabed,
+        # its centre is that of their volume above it (the fringe, barely raised, weighs little)
         raised = mask & (e[pad] > ground + config.min_object_height / 2)
         area = float(raised.sum()) * res * res
         if area < config.min_object_area or height < config.min_object_height:
             continue
-        rows, cols = np.nonzero(mask)
-        x, y = elevation.cell_centers(rows + pad[0].start, cols + pad[1].start)
         r_rows, r_cols = np.nonzero(raised)
         rx, ry = elevation.cell_centers(r_rows + pad[0].start, r_cols + pad[1].start)
+        volume = e[pad][raised] - ground
         out.append(Detection(
             id=f"det_{len(out) + 1}",
-            centroid=np.array([x.mean(), y.mean(), ground + height / 2]),
+            centroid=np.array([np.average(rx, weights=volume), np.average(ry, weights=volume), ground + height / 2]),
             bbox_min=np.array([rx.min() - res / 2, ry.min() - res / 2, ground]),
             bbox_max=np.array([rx.max() + res / 2, ry.max() + res / 2, top]),
             height=height, area=area, score=float(np.nanmax(info.values[pad][mask])),

@@ -45,11 +45,25 @@ class ScanMessage(StrEnum):
 
     POINTCLOUD2 = "pointcloud2"  # sensor_msgs/PointCloud2 with an intensity field
     POINTCLOUD = "pointcloud"  # sensor_msgs/PointCloud with an intensity channel
-    CUSTOM = "custom"  # the driver's own message (sim.scanning.SCAN_LINE_TYPE), its definition in the log
+    CUSTOM = "custom"  # the driver's own message (sim.sonar.SCAN_LINE_TYPE), its definition in the log
 
 
 @dataclass
-class ScanningSonarConfig:
+class EchoConfig:
+    """What an imaging or scanning sonar's bins hold besides the geometry (intensities after the driver's TVG)."""
+
+    echo_level: float = 150.0  # a surface at normal incidence filling the beam
+    noise: float = 3.0  # Rayleigh σ of the noise floor
+    ringdown: float = 220.0  # intensity at the head, decaying over ringdown_length
+    ringdown_length: float = 0.12  # m
+    multipath: float = 0.3  # amplitude of the echo again at twice a return's range (head → target → head → target)
+
+    def __post_init__(self) -> None:
+        check_options(self, positive=("echo_level", "ringdown_length"), non_negative=("noise", "ringdown", "multipath"))
+
+
+@dataclass
+class ScanningSonarConfig(EchoConfig):
     """A mechanical scanning sonar head (a 1 MHz profiling head of the Imagenex 881A / Tritech SeaKing class)."""
 
     steps_per_turn: int = 400  # head steps per revolution (one gradian each)
@@ -59,19 +73,37 @@ class ScanningSonarConfig:
     bins: int = 200
     horizontal_beamwidth_deg: float = 1.0  # −3 dB, full width
     vertical_aperture_deg: float = 20.0  # full width
-    echo_level: float = 150.0  # intensity of a wall at normal incidence filling the beam (after the driver's TVG)
-    noise: float = 3.0  # Rayleigh σ of the noise floor
-    ringdown: float = 220.0  # intensity at the head, decaying over ringdown_length
-    ringdown_length: float = 0.12  # m
-    multipath: float = 0.3  # amplitude of the echo at twice a return's range (head → wall → head → wall)
     message: ScanMessage = ScanMessage.POINTCLOUD2
     mount_xyz: list[float] = field(default_factory=lambda: [0.4, -0.3, -2.0])  # head in the tank frame
     mount_yaw_deg: float = 15.0  # head's x axis from the tank's x axis
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         check_options(self, positive=("steps_per_turn", "turns", "rate", "range", "bins", "horizontal_beamwidth_deg",
-                                      "vertical_aperture_deg", "echo_level", "ringdown_length"),
-                      non_negative=("noise", "ringdown", "multipath"))
+                                      "vertical_aperture_deg"))
+
+
+@dataclass
+class ImagingSonarConfig(EchoConfig):
+    """A forward-looking imaging sonar (an Oculus M750d / Gemini 720is class multibeam imager), tilted down, logged
+    as marine_acoustic_msgs/ProjectedSonarImage on /fls/image; off unless enabled."""
+
+    enabled: bool = False
+    beams: int = 96
+    fov_deg: float = 130.0  # horizontal field of view
+    beamwidth_deg: float = 1.0  # −3 dB horizontal width of one beam
+    vertical_aperture_deg: float = 20.0
+    tilt_deg: float = 25.0  # boresight below the horizontal
+    range: float = 30.0  # m: the far edge of the last bin
+    bins: int = 300
+    rate: float = 3.0  # pings per second
+    multipath: float = 0.0  # over an open seabed the second echo falls past the range
+    echo_level: float = 6000.0  # the gain an operator sets to see the seabed (structures facing the head saturate)
+    mount_xyz: list[float] = field(default_factory=lambda: [0.95, 0.0, -0.15])  # in base_link
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_options(self, positive=("beams", "fov_deg", "beamwidth_deg", "vertical_aperture_deg", "range", "bins", "rate"))
 
 
 @dataclass
@@ -133,6 +165,7 @@ class SimConfig:
     extra_mesh: str | None = None  # PLY/OBJ placed as an extra object at the scene's free spot
     mbes: MbesConfig = field(default_factory=MbesConfig)
     scanning_sonar: ScanningSonarConfig = field(default_factory=ScanningSonarConfig)  # the tank scene's head
+    imaging_sonar: ImagingSonarConfig = field(default_factory=ImagingSonarConfig)  # a forward-looking imager
     camera: CameraConfig = field(default_factory=CameraConfig)
     nav: NavConfig = field(default_factory=NavConfig)
 

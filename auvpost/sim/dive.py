@@ -22,14 +22,15 @@ from auvpost.sim.errors import SimulationError
 from auvpost.sim.mission import build_trajectory
 from auvpost.sim.navigation import depth_to_pressure, simulate_navigation, truth_track
 from auvpost.sim.scene import Scene, build_scene
-from auvpost.sim.scanning import SCAN_LINE_TYPE, ScanningSonar, bin_centres, scan_line_types
+from auvpost.sim.sonar import SCAN_LINE_TYPE, ImagingSonar, ScanningSonar, bin_centres, scan_line_types
 from auvpost.sim.sensors import (MBES_MOUNT_QUAT, SOUND_SPEED, RayScene, StereoRenderer, mbes_angles, mbes_directions,
                                  simulate_ping)
 
 WORLD = "map"
 BODY = "base_link"
 # record time − header stamp per stream: transport and processing latency, as real logs show
-LATENCY = {"nav": 0.004, "dr": 0.004, "usbl": 0.8, "depth": 0.01, "imu": 0.002, "sonar": 0.06, "image": 0.03, "tf": 0.0}
+LATENCY = {"nav": 0.004, "dr": 0.004, "usbl": 0.8, "depth": 0.01, "imu": 0.002, "sonar": 0.06, "image": 0.03, "tf": 0.0,
+           "fls": 0.05}
 
 # The LaserScan variant keeps its beams in the x–y plane: its mount carries the extra x ↔ z turn.
 _LASER_TO_SONAR = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
@@ -80,6 +81,8 @@ def _events(traj, nav, config: SimConfig) -> list[tuple[float, int, str, int]]:
         "nav": nav.t, "dr": nav.t, "usbl": nav.usbl_t, "depth": nav.depth_t, "imu": nav.imu_t,
         "sonar": np.arange(t0, t1 - 0.2, 1.0 / config.mbes.rate),
     }
+    if config.imaging_sonar.enabled:
+        streams["fls"] = np.arange(t0, t1 - 0.2, 1.0 / config.imaging_sonar.rate)
     if config.photo_passes:
         cam_t = np.arange(t0, t1, 1.0 / config.camera.rate)
         in_photo = np.interp(cam_t, traj.times, traj.phase) > 0.99
@@ -97,6 +100,7 @@ def _write_log(path: Path, scene: Scene, traj, nav, config: SimConfig) -> np.nda
     truth = truth_track(traj)
     rays = RayScene(scene)
     renderer = StereoRenderer(rays, config.camera) if "image" in streams else None
+    fls = ImagingSonar(rays, config.imaging_sonar) if "fls" in streams else None
     angles = mbes_angles(config.mbes)
     sonar_dirs = mbes_directions(angles)
     mount = _sonar_mount_quat(config.mbes.message)
@@ -110,6 +114,8 @@ def _write_log(path: Path, scene: Scene, traj, nav, config: SimConfig) -> np.nda
                     rq = matrix_to_quat(renderer.r_bc)
                     tfs += [Transform(BODY, "camera_left_optical", renderer.left_mount, rq),
                             Transform(BODY, "camera_right_optical", renderer.right_mount, rq)]
+                if fls is not None:
+                    tfs.append(Transform(BODY, "fls", fls.mount, matrix_to_quat(fls.r_bs)))
                 w.write("/tf_static", "tf2_msgs/msg/TFMessage", t_rec, encode.tf_message(w, tfs, traj.times[0]))
             elif stream in ("nav", "dr"):
                 position = nav.position[i] if stream == "nav" else nav.dr_position[i]
@@ -135,6 +141,13 @@ def _write_log(path: Path, scene: Scene, traj, nav, config: SimConfig) -> np.nda
                 ping = simulate_ping(rays, config.mbes, t, lambda ts: truth.interpolate(ts)[:2],
                                      np.random.default_rng([config.seed, 5, i]))
                 _write_ping(w, config, ping, angles, sonar_dirs, t_rec)
+            elif stream == "fls":
+                t = float(streams["fls"][i])
+                pos, quat, _ = truth.interpolate([t])
+                data = fls.image(quat_to_matrix(quat[0]), pos[0], np.random.default_rng([config.seed, 8, i]))
+                w.write("/fls/image", "marine_acoustic_msgs/msg/ProjectedSonarImage", t_rec,
+                        encode.sonar_image(w, t, "fls", fls.beam_directions(), fls.bins, data,
+                                           vertical_aperture=np.deg2rad(config.imaging_sonar.vertical_aperture_deg)))
             elif stream == "image":
                 t = float(streams["image"][i])
                 pos, quat, _ = truth.interpolate([t])
@@ -177,7 +190,7 @@ def _write_tank_log(path: Path, scene: Scene, config: SimConfig) -> tuple[np.nda
     head = ScanningSonar(RayScene(scene), cfg, world_from_head)
     steps = int(round(cfg.turns * cfg.steps_per_turn))
     times = np.arange(steps) / cfg.rate
-    bins = bin_centres(cfg)
+    bins = bin_centres(cfg.range, cfg.bins)
     custom = cfg.message is ScanMessage.CUSTOM
     with LogWriter(path, config.format, types=scan_line_types() if custom else None) as w, \
             progress("simulating scan lines", total=steps) as advance:

@@ -13,7 +13,7 @@ from auvpost.io.bag import DiveLog, ReadOptions
 from auvpost.io.custom import CustomKind, CustomTopic
 from auvpost.io.records import NavSample, Transform
 from auvpost.io.writer import LogFormat, LogWriter
-from auvpost.sim.scanning import SCAN_LINE_TYPE, scan_line_types
+from auvpost.sim.sonar import SCAN_LINE_TYPE, scan_line_types
 from tests.helpers import assert_clean_error, run_cli
 
 FLOAT_LINE = "test_sonar_msgs/msg/FloatScanLine"

@@ -97,7 +97,7 @@ def test_info_shows_the_drivers_fields_and_the_mapping_it_suggests(tank):
 def test_a_fan_across_the_aperture_spreads_the_returns_over_it(tank, tmp_path):
     dive, centre = tank["pointcloud2"]
     config = tmp_path / "fan.yaml"
-    config.write_text("map:\n  aperture_rays: 5\n  vertical_aperture_deg: 20.0\n")
+    config.write_text("map:\n  aperture: fan\n  aperture_rays: 5\n  vertical_aperture_deg: 20.0\n")
     result = run_cli("map", dive, "--out", tmp_path / "ws", "--resolution", RES, "--config", config)
     assert result.exit_code == 0, result.stderr
     z_centre, z_fan = _occupied(centre)[:, 2], _occupied(tmp_path / "ws" / "map")[:, 2]
