@@ -20,6 +20,7 @@ from auvpost.photogrammetry.config import ReconstructConfig
 from auvpost.planning.config import PlanConfig
 from auvpost.referencing.config import ReferenceConfig
 from auvpost.report.config import ReportConfig
+from auvpost.sidescan.config import SidescanConfig
 from auvpost.sim.config import SimConfig
 
 DIVE_CONFIG_NAME = "auvpost.yaml"
@@ -35,6 +36,7 @@ class Config:
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)  # stereo referencing, navigation audit
     reconstruct: ReconstructConfig = field(default_factory=ReconstructConfig)  # photogrammetry
     report: ReportConfig = field(default_factory=ReportConfig)  # the HTML report
+    sidescan: SidescanConfig = field(default_factory=SidescanConfig)  # waterfalls, mosaic, contacts
     sim: SimConfig = field(default_factory=SimConfig)  # the dive simulator
 
 

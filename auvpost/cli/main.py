@@ -70,6 +70,11 @@ StopOpt = Annotated[Optional[float], typer.Option(help="Last stereo pair / image
 TruthOpt = Annotated[Optional[Path], typer.Option(help="The dive's truth/ folder (default: found beside the log).")]
 
 
+def _state(result) -> str:
+    """How a step went, for its one line: skipped, or its seconds."""
+    return "up to date, skipped" if result.skipped else f"{result.seconds:.1f} s"
+
+
 def _read_overrides(nav_topic, sonar_topic, left_topic, right_topic) -> dict:
     topics = {k: v for k, v in {"nav": nav_topic, "sonar": sonar_topic, "left": left_topic, "right": right_topic}.items() if v}
     return {"ingest": {"topics": topics}} if topics else {}
@@ -78,7 +83,7 @@ def _read_overrides(nav_topic, sonar_topic, left_topic, right_topic) -> dict:
 @app.command()
 @guarded
 def info(
-    log_path: Annotated[Path, typer.Argument(metavar="LOG", help="A .bag, .mcap, .db3, ROS 2 bag folder or dive folder.")],
+    log_path: Annotated[Path, typer.Argument(metavar="LOG", help="A .bag, .mcap, .db3, ROS 2 bag folder, dive folder or .xtf side-scan line.")],
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON for machines.")] = False,
     nav_topic: TopicOpt = None, sonar_topic: TopicOpt = None, left_topic: TopicOpt = None, right_topic: TopicOpt = None,
     config: ConfigOpt = None,
@@ -87,7 +92,25 @@ def info(
     from auvpost.config import load_config
     from auvpost.io.bag import DiveLog
     from auvpost.io.info import log_info
+    from auvpost.io.xtf import XTF_SUFFIX, xtf_info
 
+    if log_path.suffix.lower() == XTF_SUFFIX:
+        summary = xtf_info(log_path)
+        if as_json:
+            typer.echo(json.dumps(summary, indent=2))
+            return
+        console = Console()
+        console.print(f"[bold]{summary['path']}[/]  {summary['sonar']} side-scan, {summary['pings']} pings over "
+                      f"{summary['duration_s']:.1f} s ({summary['ping_rate_hz']:.2f} Hz), {summary['fixes']} with a fix")
+        table = Table("channel", "side", "frequency kHz", "bytes / sample")
+        for c in summary["channels"]:
+            table.add_row(c["name"], c["side"], f"{c['frequency_khz']:g}", str(c["bytes_per_sample"]))
+        console.print(table)
+        console.print(f"samples per ping {', '.join(map(str, summary['samples_per_ping']))}; slant range "
+                      f"{', '.join(f'{r:g}' for r in summary['slant_ranges_m'])} m; positions {summary['coordinates']}"
+                      + (f" from {summary['extent']['min']} to {summary['extent']['max']}" if summary["extent"] else ""),
+                      highlight=False)
+        return
     cfg = load_config(dive_dir=log_path if log_path.is_dir() else None, config_file=config,
                       overrides=_read_overrides(nav_topic, sonar_topic, left_topic, right_topic))
     with DiveLog(log_path, options=cfg.ingest) as dive:
@@ -193,7 +216,29 @@ def map_(
     source = DiveInput.resolve(dive, objects=objects)
     cfg = load_config(dive_dir=source.folder, config_file=config, overrides=overrides)
     result = run(source, Workspace(out), cfg, force=force)
-    typer.echo(f"{result.directory} ({'up to date, skipped' if result.skipped else f'{result.seconds:.1f} s'})")
+    typer.echo(f"{result.directory} ({_state(result)})")
+
+
+@app.command()
+@guarded
+def sidescan(
+    source: Annotated[Path, typer.Argument(metavar="INPUT", help="A side-scan line (.xtf) or a folder of lines.")],
+    out: Annotated[Path, typer.Option("--out", help="The workspace folder.")],
+    resolution: Annotated[Optional[float], typer.Option(help="Mosaic cell, m (default 0.1).")] = None,
+    crs: Annotated[Optional[str], typer.Option(help="The mosaic's projected CRS, e.g. EPSG:32619; default UTM.")] = None,
+    force: ForceOpt = False,
+    config: ConfigOpt = None,
+) -> None:
+    """Side-scan waterfalls (slant-range corrected, normalised), a georeferenced mosaic and the contacts."""
+    from auvpost.config import load_config
+    from auvpost.io.workspace import Workspace
+    from auvpost.sidescan.action import run
+
+    options = {k: v for k, v in {"mosaic_resolution": resolution, "crs": crs}.items() if v is not None}
+    cfg = load_config(dive_dir=source if source.is_dir() else None, config_file=config,
+                      overrides={"sidescan": options} if options else None)
+    result = run(source, Workspace(out), cfg, force=force)
+    typer.echo(f"{result.directory} ({_state(result)})")
 
 
 @app.command()
@@ -221,7 +266,7 @@ def reference(
     cfg = load_config(dive_dir=source.folder, config_file=config, overrides={"reference": options} if options else None)
     result = run_reference(source, Workspace(out), cfg, refine_model=refine_model, force=force)
     a = json.loads((result.directory / "audit.json").read_text())
-    state = "up to date, skipped" if result.skipped else f"{result.seconds:.1f} s"
+    state = _state(result)
     nav = a["nav_error_m"]["median"] if a["nav_error_m"] else None
     typer.echo(f"{result.directory} ({state}): {a['frames_referenced']}/{a['frames_with_model_in_view']} frames with a CP "
                f"model in view referenced, navigation error median {nav} m"
@@ -340,7 +385,7 @@ def reconstruct(
     cfg = load_config(dive_dir=folder, config_file=config, overrides={"reconstruct": options} if options else None)
     result = run_reconstruct(source, Workspace(out), cfg, objects=objects, truth=truth, force=force)
     m = json.loads((result.directory / "metrics.json").read_text())
-    state = "up to date, skipped" if result.skipped else f"{result.seconds:.1f} s"
+    state = _state(result)
     typer.echo(f"{result.directory} ({state}): {m['images_registered']}/{m['images_selected']} images registered, "
                f"scale error {m['scale_error']}, F@2cm {m.get('fscore', {}).get('0.02')}")
 
@@ -378,7 +423,7 @@ def _plan_config(config: Path | None, overrides: dict | None = None):
 def _print_plan(result, summary_name: str = "summary.json") -> None:
     summary = json.loads((result.directory / summary_name).read_text())
     check = summary.get("check", {})
-    state = "up to date, skipped" if result.skipped else f"{result.seconds:.1f} s"
+    state = _state(result)
     typer.echo(f"{result.directory} ({state}): {summary.get('length_m', 0):.1f} m, "
                f"check {'ok' if check.get('ok') else 'FAILED ' + json.dumps(check.get('violations'))}")
 

@@ -1,0 +1,257 @@
+"""`auvpost sidescan`: the first look at a site from its side-scan lines — per line a slant-range-corrected,
+gain-normalised waterfall; one georeferenced mosaic of all lines; the contacts standing proud of the seabed."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+from scipy import ndimage
+
+from auvpost.config import Config, as_dict
+from auvpost.io.errors import IngestError
+from auvpost.io.workspace import StepResult, Workspace, atomic_path, write_json
+from auvpost.io.xtf import XTF_SUFFIX, XtfFile
+from auvpost.progress import progress
+from auvpost.sidescan.contacts import Contact, find_contacts
+from auvpost.sidescan.errors import SidescanError
+from auvpost.sidescan.mosaic import Mosaic, sample_positions
+from auvpost.sidescan.processing import bottom_track, ground_range, normalise
+
+STEP = "sidescan"
+SIDES = ("port", "starboard")
+
+
+def xtf_lines(source: Path) -> list[Path]:
+    """The lines of a survey: one .xtf file, or every .xtf file in a folder (sorted by name)."""
+    source = Path(source)
+    if source.is_file() and source.suffix.lower() == XTF_SUFFIX:
+        return [source]
+    if source.is_dir():
+        files = sorted(p for p in source.iterdir() if p.suffix.lower() == XTF_SUFFIX)
+        if files:
+            return files
+    raise IngestError(f"{source} is neither an .xtf file nor a folder holding some",
+                      hint="give a side-scan line (.xtf) or the folder of a survey's lines")
+
+
+@dataclass
+class Line:
+    """One line, processed: its fixes, the bottom track, the normalised ground-range waterfall, its contacts."""
+
+    path: Path
+    x: np.ndarray  # lon / easting per ping (NaN: no fix)
+    y: np.ndarray
+    heading: np.ndarray
+    altitude: np.ndarray  # m, bottom track
+    logged_altitude: np.ndarray
+    spacing: float  # m of slant range per sample
+    cell: float  # m per ground bin
+    norm: np.ndarray  # (pings, 2, bins)
+    geographic: bool
+    contacts: list[Contact]
+
+
+def process_line(path: Path, config: Config) -> Line:
+    sc = config.sidescan
+    with XtfFile(path) as xtf:
+        pings = list(xtf.pings())  # a line's samples are its waterfall: the product itself
+        geographic = xtf.geographic
+    if not pings:
+        raise IngestError(f"{path} holds no side-scan pings", hint="check that it is a side-scan line")
+    n = min(min(len(p.port), len(p.starboard)) for p in pings)
+    spacing = float(np.median([p.starboard_range / len(p.starboard) for p in pings]))
+    profiles = np.stack([np.stack([p.port[:n], p.starboard[:n]]) for p in pings])
+    x, y = _interpolated_fixes(np.array([p.t for p in pings]), np.array([p.x for p in pings]),
+                               np.array([p.y for p in pings]))
+    if not np.isfinite(x).any():
+        raise IngestError(f"{path} has no navigation: none of its {len(pings)} pings has a fix",
+                          hint="merge the vehicle's navigation into the XTF, or give a file that has it")
+    altitude = bottom_track(profiles, spacing, config.ingest.returns)
+    if not np.isfinite(altitude).any():
+        raise SidescanError(f"{path}: no seabed return in any ping", hint="check the gain and ingest.returns")
+    cell = sc.ground_cell or spacing
+    norm = normalise(ground_range(profiles, spacing, altitude, cell))
+    heading = _smoothed_heading(np.array([p.heading for p in pings]))
+    along = _along_spacing(x, y, geographic)
+    contacts = find_contacts(norm, altitude, cell, along, shadow=sc.shadow, highlight=sc.highlight,
+                             min_shadow_area=sc.min_shadow_area, min_height=sc.min_height, nadir=sc.nadir,
+                             merge=sc.merge, sides=SIDES)
+    return Line(path, x, y, heading, altitude, np.array([p.altitude for p in pings]), spacing, cell, norm,
+                geographic, contacts)
+
+
+def _interpolated_fixes(t: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The fixes with each run of repeated ones (a navigation slower than the pings) replaced by the positions
+    interpolated in time between the runs' first pings; NaN (no fix) stays outside the fixes' span."""
+    known = np.flatnonzero(np.isfinite(x) & np.isfinite(y))
+    if len(known) < 2:
+        return x, y
+    new = known[np.concatenate([[True], (np.diff(x[known]) != 0) | (np.diff(y[known]) != 0)])]
+    if len(new) < 2:
+        return x, y
+    inside = (t >= t[new[0]]) & (t <= t[new[-1]])
+    xi = np.where(inside, np.interp(t, t[new], x[new]), np.nan)
+    yi = np.where(inside, np.interp(t, t[new], y[new]), np.nan)
+    tail = np.isfinite(x) & ~inside  # after the last new fix: hold it
+    return np.where(tail, x, xi), np.where(tail, y, yi)
+
+
+def _smoothed_heading(heading_deg: np.ndarray, window: int = 9) -> np.ndarray:
+    """deg: the heading's running circular mean over `window` pings (the compass's jitter would fan the far range
+    out ping by ping)."""
+    a = np.deg2rad(heading_deg)
+    c = ndimage.uniform_filter1d(np.cos(a), window, mode="nearest")
+    s = ndimage.uniform_filter1d(np.sin(a), window, mode="nearest")
+    return np.rad2deg(np.arctan2(s, c)) % 360.0
+
+
+def _along_spacing(x: np.ndarray, y: np.ndarray, geographic: bool) -> np.ndarray:
+    """m travelled from each ping to the next (the last repeats), from the fixes; the median where a fix is missing."""
+    lat = np.nanmedian(y) if geographic else 0.0
+    sx = 111_320.0 * np.cos(np.deg2rad(lat)) if geographic else 1.0
+    sy = 110_540.0 if geographic else 1.0
+    d = np.hypot(np.diff(x) * sx, np.diff(y) * sy)
+    d = np.append(d, d[-1] if len(d) else 0.0)
+    good = np.isfinite(d) & (d > 0)
+    return np.where(good, d, np.median(d[good]) if good.any() else 0.1)
+
+
+def utm_crs(lon: np.ndarray, lat: np.ndarray) -> str:
+    """The UTM zone (WGS 84) of the data's mean position, as EPSG:326NN (north) or EPSG:327NN (south)."""
+    mean_lon, mean_lat = float(np.nanmean(lon)), float(np.nanmean(lat))
+    zone = int(np.floor((mean_lon + 180.0) / 6.0)) % 60 + 1
+    return f"EPSG:{32600 + zone if mean_lat >= 0 else 32700 + zone}"
+
+
+def run(source: Path, workspace: Workspace, config: Config, *, force: bool = False) -> StepResult:
+    """Build WS/sidescan/ from a line or a folder of lines (skipped when they and the config are unchanged)."""
+    files = xtf_lines(source)
+    sc = config.sidescan
+    cfg = {"ingest": {"returns": as_dict(config.ingest.returns)}, "sidescan": as_dict(sc)}
+
+    def build(out: Path) -> None:
+        from pyproj import CRS, Transformer
+
+        lines = []
+        with progress("side-scan lines", total=len(files)) as advance:
+            for f in files:
+                lines.append(process_line(f, config))
+                advance(1)
+        geographic = {line.geographic for line in lines}
+        if geographic == {False} and sc.crs is None:
+            raise SidescanError("the lines' positions are x/y in metres of a CRS they do not name",
+                                hint="give it with --crs EPSG:NNNN")
+        lon = np.concatenate([line.x for line in lines])
+        lat = np.concatenate([line.y for line in lines])
+        crs = CRS.from_user_input(sc.crs or utm_crs(lon, lat))
+        if not crs.is_projected:
+            raise SidescanError(f"{sc.crs} is not a projected CRS", hint="give a projected one, e.g. a UTM zone")
+        to_map = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
+        to_geo = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
+        for line in lines:
+            if line.geographic:
+                line.x, line.y = to_map.transform(line.x, line.y)
+        reach = max(line.norm.shape[2] * line.cell for line in lines)
+        east = np.concatenate([line.x for line in lines])
+        north = np.concatenate([line.y for line in lines])
+        lo = np.array([np.nanmin(east), np.nanmin(north)]) - reach
+        hi = np.array([np.nanmax(east), np.nanmax(north)]) + reach
+        mosaic = Mosaic(lo, hi, sc.mosaic_resolution)
+        contacts = []
+        for line in lines:
+            _add_line(mosaic, line)
+            _write_waterfall(out / f"waterfall_{line.path.stem}.png", line.norm)
+            for c in line.contacts:
+                contacts.append(_contact_record(len(contacts) + 1, line, c, to_geo))
+        _write_mosaic(out / "mosaic.tif", mosaic, crs)
+        write_json(out / "contacts.json", contacts)
+        write_json(out / "summary.json", {
+            "crs": crs.to_string(), "lines": [_line_summary(line) for line in lines],
+            "mosaic": {"x0": mosaic.x0, "y0": mosaic.y0, "resolution": mosaic.resolution,
+                       "shape": list(mosaic.values.shape), "cells_filled": int(np.isfinite(mosaic.values).sum())},
+            "contacts": len(contacts),
+        })
+
+    return workspace.run_step(STEP, inputs={f.name: f for f in files}, config=cfg, build=build, force=force)
+
+
+def _add_line(mosaic: Mosaic, line: Line) -> None:
+    g = (np.arange(line.norm.shape[2]) + 0.5) * line.cell
+    turn = np.abs((np.diff(line.heading, append=line.heading[-1]) + 180.0) % 360.0 - 180.0)
+    # halfway to the neighbours, cell by cell: the track's step, or the far range's where the line turns
+    spread = np.maximum(_along_spacing(line.x, line.y, geographic=False), g[-1] * np.deg2rad(turn))
+    steps = max(2, int(np.ceil(np.percentile(spread, 95) / mosaic.resolution)) + 1)
+    offsets = np.linspace(-0.5, 0.5, steps)[None, :] * spread[:, None]
+    for k, side in enumerate(SIDES):
+        px, py = sample_positions(line.x, line.y, line.heading, g, side, offsets)
+        values = np.broadcast_to(line.norm[:, k][:, None, :], px.shape)
+        ground = np.broadcast_to(g[None, None, :], px.shape)
+        mosaic.add(px.ravel(), py.ravel(), ground.ravel(), values.ravel())
+
+
+def _contact_record(number: int, line: Line, c: Contact, to_geo) -> dict:
+    """A contact as contacts.json lists it: where in the file (ping, channel, slant sample), where on Earth."""
+    k = c.ping
+    x = line.x[k]
+    y = line.y[k]
+    i = k
+    if not np.isfinite(x):  # the nearest ping with a fix
+        fixed = np.flatnonzero(np.isfinite(line.x))
+        i = int(fixed[np.argmin(np.abs(fixed - k))])
+        x, y = line.x[i], line.y[i]
+    px, py = sample_positions(np.array([x]), np.array([y]), np.array([line.heading[i]]), np.array([c.ground_range]),
+                              c.side, np.zeros((1, 1)))
+    cx, cy = float(px.ravel()[0]), float(py.ravel()[0])
+    lon, lat = to_geo.transform(cx, cy)
+    slant = np.hypot(c.ground_range, line.altitude[k])
+    return {
+        "id": f"contact_{number}", "file": line.path.name, "ping": int(k), "channel": c.side,
+        "sample": int(np.clip(np.floor(slant / line.spacing), 0, None)), "x": round(cx, 3), "y": round(cy, 3),
+        "lat": round(float(lat), 8), "lon": round(float(lon), 8), "height": round(c.height, 3),
+        "ground_range": round(c.ground_range, 3), "shadow_length": round(c.shadow_length, 3),
+        "along_track": round(c.along, 3), "score": round(c.score, 4), "matched_object": None,
+    }
+
+
+def _line_summary(line: Line) -> dict:
+    return {"file": line.path.name, "pings": len(line.x), "fixes": int(np.isfinite(line.x).sum()),
+            "slant_sample_m": round(line.spacing, 5), "ground_cell_m": round(line.cell, 5),
+            "altitude_m": {"min": round(float(np.nanmin(line.altitude)), 3),
+                           "median": round(float(np.nanmedian(line.altitude)), 3),
+                           "max": round(float(np.nanmax(line.altitude)), 3)},
+            "logged_altitude_median_m": (round(float(np.nanmedian(line.logged_altitude)), 3)
+                                         if np.isfinite(line.logged_altitude).any() else None),
+            "contacts": len(line.contacts)}
+
+
+def _to_8bit(norm: np.ndarray) -> np.ndarray:
+    """Normalised intensities (the seabed ≈ 1) to 8 bits: 0 → black, 3 and above → white; no data black."""
+    return (np.clip(np.nan_to_num(norm, nan=0.0) / 3.0, 0.0, 1.0) * 255).astype(np.uint8)
+
+
+def _write_waterfall(path: Path, norm: np.ndarray) -> None:
+    """The line's waterfall: port (far range left) | starboard, first ping on top."""
+    image = np.hstack([norm[:, 0, ::-1], norm[:, 1]])
+    with atomic_path(path) as tmp:
+        Image.fromarray(_to_8bit(image)).save(tmp, format="PNG")
+
+
+def _write_mosaic(path: Path, mosaic: Mosaic, crs) -> None:
+    """Float32 GeoTIFF (north up, NaN no data) in the CRS, with overviews: what QGIS and GDAL read as they are."""
+    import rasterio
+    from rasterio.enums import Resampling
+    from rasterio.transform import from_origin
+
+    values = mosaic.values[::-1]
+    top = mosaic.y0 + values.shape[0] * mosaic.resolution
+    with atomic_path(path) as tmp:
+        with rasterio.open(tmp, "w", driver="GTiff", height=values.shape[0], width=values.shape[1], count=1,
+                           dtype="float32", crs=crs.to_wkt(), nodata=float("nan"), tiled=True, compress="deflate",
+                           transform=from_origin(mosaic.x0, top, mosaic.resolution, mosaic.resolution)) as ds:
+            ds.write(values.astype(np.float32), 1)
+            ds.set_band_description(1, "side-scan backscatter over the line's seabed level (normalised)")
+            ds.build_overviews([2, 4, 8, 16], Resampling.average)
+            ds.update_tags(ns="rio_overview", resampling="average")
