@@ -70,7 +70,7 @@ StopOpt = Annotated[Optional[float], typer.Option(help="Last stereo pair / image
 TruthOpt = Annotated[Optional[Path], typer.Option(help="The dive's truth/ folder (default: found beside the log).")]
 
 
-def _state(result) -> str:
+def _outcome(result) -> str:
     """How a step went, for its one line: skipped, or its seconds."""
     return "up to date, skipped" if result.skipped else f"{result.seconds:.1f} s"
 
@@ -216,7 +216,7 @@ def map_(
     source = DiveInput.resolve(dive, objects=objects)
     cfg = load_config(dive_dir=source.folder, config_file=config, overrides=overrides)
     result = run(source, Workspace(out), cfg, force=force)
-    typer.echo(f"{result.directory} ({_state(result)})")
+    typer.echo(f"{result.directory} ({_outcome(result)})")
 
 
 @app.command()
@@ -238,7 +238,7 @@ def sidescan(
     cfg = load_config(dive_dir=source if source.is_dir() else None, config_file=config,
                       overrides={"sidescan": options} if options else None)
     result = run(source, Workspace(out), cfg, force=force)
-    typer.echo(f"{result.directory} ({_state(result)})")
+    typer.echo(f"{result.directory} ({_outcome(result)})")
 
 
 @app.command()
@@ -266,7 +266,7 @@ def reference(
     cfg = load_config(dive_dir=source.folder, config_file=config, overrides={"reference": options} if options else None)
     result = run_reference(source, Workspace(out), cfg, refine_model=refine_model, force=force)
     a = json.loads((result.directory / "audit.json").read_text())
-    state = _state(result)
+    state = _outcome(result)
     nav = a["nav_error_m"]["median"] if a["nav_error_m"] else None
     typer.echo(f"{result.directory} ({state}): {a['frames_referenced']}/{a['frames_with_model_in_view']} frames with a CP "
                f"model in view referenced, navigation error median {nav} m"
@@ -385,7 +385,7 @@ def reconstruct(
     cfg = load_config(dive_dir=folder, config_file=config, overrides={"reconstruct": options} if options else None)
     result = run_reconstruct(source, Workspace(out), cfg, objects=objects, truth=truth, force=force)
     m = json.loads((result.directory / "metrics.json").read_text())
-    state = _state(result)
+    state = _outcome(result)
     typer.echo(f"{result.directory} ({state}): {m['images_registered']}/{m['images_selected']} images registered, "
                f"scale error {m['scale_error']}, F@2cm {m.get('fscore', {}).get('0.02')}")
 
@@ -423,7 +423,7 @@ def _plan_config(config: Path | None, overrides: dict | None = None):
 def _print_plan(result, summary_name: str = "summary.json") -> None:
     summary = json.loads((result.directory / summary_name).read_text())
     check = summary.get("check", {})
-    state = _state(result)
+    state = _outcome(result)
     typer.echo(f"{result.directory} ({state}): {summary.get('length_m', 0):.1f} m, "
                f"check {'ok' if check.get('ok') else 'FAILED ' + json.dumps(check.get('violations'))}")
 
