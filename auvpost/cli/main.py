@@ -155,6 +155,7 @@ def simulate(
     ping_rate: Annotated[Optional[float], typer.Option(help="MBES pings per second.")] = None,
     no_photo: Annotated[bool, typer.Option("--no-photo", help="Survey only, no stereo photo passes.")] = False,
     imaging_sonar: Annotated[bool, typer.Option("--imaging-sonar", help="Log a forward-looking imaging sonar too.")] = False,
+    sidescan: Annotated[bool, typer.Option("--sidescan", help="Log a side-scan sonar on the survey legs (sidescan.xtf).")] = False,
     extra_mesh: Annotated[Optional[Path], typer.Option(help="PLY/OBJ mesh placed as an extra object.")] = None,
     config: ConfigOpt = None,
 ) -> None:
@@ -178,6 +179,8 @@ def simulate(
         sim["scanning_sonar"] = {"message": scan_message}
     if imaging_sonar:
         sim["imaging_sonar"] = {"enabled": True}
+    if sidescan:
+        sim["sidescan"] = {"enabled": True}
     cfg = load_config(config_file=config, overrides={"sim": sim})
     path = run_simulation(cfg.sim, out)
     typer.echo(str(path))

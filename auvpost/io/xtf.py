@@ -182,3 +182,63 @@ def _type_name(kind: int) -> str:
         return pyxtf.XTFHeaderType(kind).name
     except ValueError:
         return f"type_{kind}"
+
+
+class XtfWriter:
+    """Writes a side-scan line as XTF (a port and a starboard channel of 16-bit samples, positions in lon / lat),
+    under a temporary name renamed on a clean close: what the simulator logs, as a survey payload would."""
+
+    def __init__(self, path: Path, *, sonar_name: str = "auvpost-sim", frequency_khz: float = 600.0) -> None:
+        self.path = Path(path)
+        self.frequency = frequency_khz
+        self._tmp = self.path.with_name(f".{self.path.name}.partial")
+        self._file = None
+        self._sonar_name = sonar_name
+        self._count = 0
+
+    def __enter__(self) -> XtfWriter:
+        import pyxtf
+
+        header = pyxtf.XTFFileHeader()
+        header.SonarName = self._sonar_name.encode()[:15]
+        header.NavUnits = NAV_UNITS_DEGREES
+        header.NumberOfSonarChannels = 2
+        for k, (kind, name) in enumerate(((_PORT, b"PORT"), (_STARBOARD, b"STARBOARD"))):
+            info = header.ChanInfo[k]
+            info.TypeOfChannel, info.SubChannelNumber, info.BytesPerSample = kind, k, 2
+            info.ChannelName, info.Frequency, info.SampleFormat = name, self.frequency, 3  # 3: uint16
+        self._file = self._tmp.open("wb")
+        self._file.write(bytes(header))
+        return self
+
+    def write(self, ping: SidescanPing) -> None:
+        import pyxtf
+
+        p = pyxtf.XTFPingHeader()
+        stamp = np.datetime64(int(round(ping.t * 1e6)), "us").astype(object)
+        p.Year, p.Month, p.Day, p.Hour, p.Minute, p.Second = (stamp.year, stamp.month, stamp.day, stamp.hour,
+                                                             stamp.minute, stamp.second)
+        p.HSeconds = stamp.microsecond // 10_000
+        p.PingNumber, p.NumChansToFollow = self._count, 2
+        p.SensorXcoordinate = p.ShipXcoordinate = ping.x
+        p.SensorYcoordinate = p.ShipYcoordinate = ping.y
+        p.SensorHeading, p.SensorDepth = ping.heading, ping.depth
+        p.SensorPrimaryAltitude = ping.altitude if np.isfinite(ping.altitude) else 0.0
+        p.SoundVelocity = ping.sound_speed / 2.0
+        parts = []
+        for k, (samples, slant) in enumerate(((ping.port[::-1], ping.port_range), (ping.starboard, ping.starboard_range))):
+            chan = pyxtf.XTFPingChanHeader()
+            chan.ChannelNumber, chan.SlantRange, chan.NumSamples = k, slant, len(samples)
+            chan.TimeDuration = 2.0 * slant / ping.sound_speed
+            chan.Frequency = int(self.frequency)
+            parts += [bytes(chan), np.clip(np.round(samples), 0, 65535).astype("<u2").tobytes()]
+        p.NumBytesThisRecord = 256 + sum(len(b) for b in parts)
+        self._file.write(bytes(p) + b"".join(parts))
+        self._count += 1
+
+    def __exit__(self, exc_type: object, *rest: object) -> None:
+        self._file.close()
+        if exc_type is None:
+            self._tmp.replace(self.path)
+        else:
+            self._tmp.unlink(missing_ok=True)

@@ -12,6 +12,7 @@ from scipy import ndimage
 
 from auvpost.config import Config, as_dict
 from auvpost.io.errors import IngestError
+from auvpost.io.geo import Projection, utm_epsg
 from auvpost.io.workspace import StepResult, Workspace, atomic_path, write_json
 from auvpost.io.xtf import XTF_SUFFIX, XtfFile
 from auvpost.progress import progress
@@ -119,13 +120,6 @@ def _along_spacing(x: np.ndarray, y: np.ndarray, geographic: bool) -> np.ndarray
     return np.where(good, d, np.median(d[good]) if good.any() else 0.1)
 
 
-def utm_crs(lon: np.ndarray, lat: np.ndarray) -> str:
-    """The UTM zone (WGS 84) of the data's mean position, as EPSG:326NN (north) or EPSG:327NN (south)."""
-    mean_lon, mean_lat = float(np.nanmean(lon)), float(np.nanmean(lat))
-    zone = int(np.floor((mean_lon + 180.0) / 6.0)) % 60 + 1
-    return f"EPSG:{32600 + zone if mean_lat >= 0 else 32700 + zone}"
-
-
 def run(source: Path, workspace: Workspace, config: Config, *, force: bool = False) -> StepResult:
     """Build WS/sidescan/ from a line or a folder of lines (skipped when they and the config are unchanged)."""
     files = xtf_lines(source)
@@ -133,8 +127,6 @@ def run(source: Path, workspace: Workspace, config: Config, *, force: bool = Fal
     cfg = {"ingest": {"returns": as_dict(config.ingest.returns)}, "sidescan": as_dict(sc)}
 
     def build(out: Path) -> None:
-        from pyproj import CRS, Transformer
-
         lines = []
         with progress("side-scan lines", total=len(files)) as advance:
             for f in files:
@@ -146,14 +138,14 @@ def run(source: Path, workspace: Workspace, config: Config, *, force: bool = Fal
                                 hint="give it with --crs EPSG:NNNN")
         lon = np.concatenate([line.x for line in lines])
         lat = np.concatenate([line.y for line in lines])
-        crs = CRS.from_user_input(sc.crs or utm_crs(lon, lat))
-        if not crs.is_projected:
+        projection = Projection(sc.crs or utm_epsg(float(np.nanmean(lon)), float(np.nanmean(lat))))
+        if not projection.crs.is_projected:
             raise SidescanError(f"{sc.crs} is not a projected CRS", hint="give a projected one, e.g. a UTM zone")
-        to_map = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
-        to_geo = Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
         for line in lines:
-            if line.geographic:
-                line.x, line.y = to_map.transform(line.x, line.y)
+            if line.geographic:  # true headings to the grid's, then the fixes onto it
+                grid = projection.grid_heading(line.x, line.y, line.heading)
+                line.heading = np.where(np.isfinite(grid), grid, line.heading)
+                line.x, line.y = projection.to_map(line.x, line.y)
         reach = max(line.norm.shape[2] * line.cell for line in lines)
         east = np.concatenate([line.x for line in lines])
         north = np.concatenate([line.y for line in lines])
@@ -162,14 +154,15 @@ def run(source: Path, workspace: Workspace, config: Config, *, force: bool = Fal
         mosaic = Mosaic(lo, hi, sc.mosaic_resolution)
         contacts = []
         for line in lines:
-            _add_line(mosaic, line)
+            _add_line(mosaic, line, sc.nadir)
             _write_waterfall(out / f"waterfall_{line.path.stem}.png", line.norm)
             for c in line.contacts:
-                contacts.append(_contact_record(len(contacts) + 1, line, c, to_geo))
-        _write_mosaic(out / "mosaic.tif", mosaic, crs)
+                contacts.append(_contact_record(len(contacts) + 1, line, c, projection))
+        contacts = merge_contacts(contacts, sc.merge)
+        _write_mosaic(out / "mosaic.tif", mosaic, projection.crs)
         write_json(out / "contacts.json", contacts)
         write_json(out / "summary.json", {
-            "crs": crs.to_string(), "lines": [_line_summary(line) for line in lines],
+            "crs": projection.crs.to_string(), "lines": [_line_summary(line) for line in lines],
             "mosaic": {"x0": mosaic.x0, "y0": mosaic.y0, "resolution": mosaic.resolution,
                        "shape": list(mosaic.values.shape), "cells_filled": int(np.isfinite(mosaic.values).sum())},
             "contacts": len(contacts),
@@ -178,7 +171,7 @@ def run(source: Path, workspace: Workspace, config: Config, *, force: bool = Fal
     return workspace.run_step(STEP, inputs={f.name: f for f in files}, config=cfg, build=build, force=force)
 
 
-def _add_line(mosaic: Mosaic, line: Line) -> None:
+def _add_line(mosaic: Mosaic, line: Line, nadir: float) -> None:
     g = (np.arange(line.norm.shape[2]) + 0.5) * line.cell
     turn = np.abs((np.diff(line.heading, append=line.heading[-1]) + 180.0) % 360.0 - 180.0)
     # halfway to the neighbours, cell by cell: the track's step, or the far range's where the line turns
@@ -187,12 +180,13 @@ def _add_line(mosaic: Mosaic, line: Line) -> None:
     offsets = np.linspace(-0.5, 0.5, steps)[None, :] * spread[:, None]
     for k, side in enumerate(SIDES):
         px, py = sample_positions(line.x, line.y, line.heading, g, side, offsets)
-        values = np.broadcast_to(line.norm[:, k][:, None, :], px.shape)
+        seen = np.where(g > nadir, line.norm[:, k], np.nan)  # the nadir's glare is no seabed
+        values = np.broadcast_to(seen[:, None, :], px.shape)
         ground = np.broadcast_to(g[None, None, :], px.shape)
         mosaic.add(px.ravel(), py.ravel(), ground.ravel(), values.ravel())
 
 
-def _contact_record(number: int, line: Line, c: Contact, to_geo) -> dict:
+def _contact_record(number: int, line: Line, c: Contact, projection: Projection) -> dict:
     """A contact as contacts.json lists it: where in the file (ping, channel, slant sample), where on Earth."""
     k = c.ping
     x = line.x[k]
@@ -205,7 +199,7 @@ def _contact_record(number: int, line: Line, c: Contact, to_geo) -> dict:
     px, py = sample_positions(np.array([x]), np.array([y]), np.array([line.heading[i]]), np.array([c.ground_range]),
                               c.side, np.zeros((1, 1)))
     cx, cy = float(px.ravel()[0]), float(py.ravel()[0])
-    lon, lat = to_geo.transform(cx, cy)
+    lon, lat = projection.to_geographic(cx, cy)
     slant = np.hypot(c.ground_range, line.altitude[k])
     return {
         "id": f"contact_{number}", "file": line.path.name, "ping": int(k), "channel": c.side,
@@ -214,6 +208,23 @@ def _contact_record(number: int, line: Line, c: Contact, to_geo) -> dict:
         "ground_range": round(c.ground_range, 3), "shadow_length": round(c.shadow_length, 3),
         "along_track": round(c.along, 3), "score": round(c.score, 4), "matched_object": None,
     }
+
+
+def merge_contacts(contacts: list[dict], distance: float) -> list[dict]:
+    """One contact per object: contacts of other pings, sides or lines within `distance` m (plus half their own
+    along-track extent) of a stronger one are the same object seen again; the strongest look stands for it, seen
+    `looks` times. Renumbered by score."""
+    kept: list[dict] = []
+    for c in sorted(contacts, key=lambda c: -c["score"]):
+        for k in kept:
+            if np.hypot(c["x"] - k["x"], c["y"] - k["y"]) <= distance + 0.5 * max(c["along_track"], k["along_track"]):
+                k["looks"] += 1
+                break
+        else:
+            kept.append({**c, "looks": 1})
+    for i, c in enumerate(kept, start=1):
+        c["id"] = f"contact_{i}"
+    return kept
 
 
 def _line_summary(line: Line) -> dict:

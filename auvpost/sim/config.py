@@ -107,6 +107,32 @@ class ImagingSonarConfig(EchoConfig):
 
 
 @dataclass
+class SidescanSimConfig(EchoConfig):
+    """A side-scan sonar on the survey legs (a 600 kHz payload of the Sea Scan / EdgeTech class), logged as XTF
+    (DIR/sidescan.xtf) with the vehicle's fixes in lon / lat; off unless enabled."""
+
+    enabled: bool = False
+    frequency_khz: float = 600.0
+    range: float = 30.0  # m of slant range per side
+    samples: int = 1024  # per side
+    rate: float = 8.0  # pings per second
+    beamwidth_deg: float = 0.5  # along track, −3 dB
+    vertical_aperture_deg: float = 80.0
+    tilt_deg: float = 45.0  # the beams' axis below the horizontal
+    rays: int = 400  # across the vertical aperture, per side
+    echo_level: float = 40000.0  # 16-bit samples
+    noise: float = 40.0
+    ringdown: float = 0.0
+    multipath: float = 0.0
+    mount_xyz: list[float] = field(default_factory=lambda: [0.2, 0.0, -0.25])  # in base_link
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_options(self, positive=("frequency_khz", "range", "samples", "rate", "beamwidth_deg",
+                                      "vertical_aperture_deg", "rays"))
+
+
+@dataclass
 class CameraConfig:
     width: int = 640
     height: int = 480
@@ -166,6 +192,9 @@ class SimConfig:
     mbes: MbesConfig = field(default_factory=MbesConfig)
     scanning_sonar: ScanningSonarConfig = field(default_factory=ScanningSonarConfig)  # the tank scene's head
     imaging_sonar: ImagingSonarConfig = field(default_factory=ImagingSonarConfig)  # a forward-looking imager
+    sidescan: SidescanSimConfig = field(default_factory=SidescanSimConfig)  # a side-scan on the survey legs
+    origin_lat: float = 58.97  # deg: where the scene's local grid (x east, y north of its UTM zone) has its origin
+    origin_lon: float = 5.73
     camera: CameraConfig = field(default_factory=CameraConfig)
     nav: NavConfig = field(default_factory=NavConfig)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import heapq
 import shutil
+from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
@@ -15,22 +16,26 @@ from auvpost.geometry import matrix_to_quat, quat_to_matrix
 from auvpost.io import encode
 from auvpost.io.records import NavSample, SonarPing, Transform
 from auvpost.io.workspace import dumps
+from auvpost.io.geo import LocalGrid
 from auvpost.io.writer import LogWriter
+from auvpost.io.xtf import SidescanPing, XtfWriter
 from auvpost.progress import progress
 from auvpost.sim.config import SceneKind, ScanMessage, SimConfig, SonarMessage
 from auvpost.sim.errors import SimulationError
 from auvpost.sim.mission import build_trajectory
 from auvpost.sim.navigation import depth_to_pressure, simulate_navigation, truth_track
 from auvpost.sim.scene import Scene, build_scene
-from auvpost.sim.sonar import SCAN_LINE_TYPE, ImagingSonar, ScanningSonar, bin_centres, scan_line_types
+from auvpost.sim.sonar import SCAN_LINE_TYPE, ImagingSonar, ScanningSonar, SideScan, bin_centres, scan_line_types
 from auvpost.sim.sensors import (MBES_MOUNT_QUAT, SOUND_SPEED, RayScene, StereoRenderer, mbes_angles, mbes_directions,
                                  simulate_ping)
 
 WORLD = "map"
 BODY = "base_link"
+SIDESCAN_NAME = "sidescan.xtf"
+SIDESCAN_EPOCH = 1_767_225_600.0  # s: the payload's clock at the dive's t = 0 (2026-01-01 00:00 UTC)
 # record time − header stamp per stream: transport and processing latency, as real logs show
 LATENCY = {"nav": 0.004, "dr": 0.004, "usbl": 0.8, "depth": 0.01, "imu": 0.002, "sonar": 0.06, "image": 0.03, "tf": 0.0,
-           "fls": 0.05}
+           "fls": 0.05, "sss": 0.0}
 
 # The LaserScan variant keeps its beams in the x–y plane: its mount carries the extra x ↔ z turn.
 _LASER_TO_SONAR = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
@@ -62,7 +67,7 @@ def simulate(config: SimConfig, out: Path) -> Path:
             nav = simulate_navigation(traj, config.nav, config.seed)
             times = _write_log(stage / config.format.log_name(), scene, traj, nav, config)
             pos, quat, _ = truth_track(traj).interpolate(times)
-        _write_truth(stage / "truth", scene, times, pos, quat)
+        _write_truth(stage / "truth", scene, times, pos, quat, config)
         _write_objects(stage / "objects.yaml", scene, config)
         if out.exists():
             out.rmdir()
@@ -83,6 +88,9 @@ def _events(traj, nav, config: SimConfig) -> list[tuple[float, int, str, int]]:
     }
     if config.imaging_sonar.enabled:
         streams["fls"] = np.arange(t0, t1 - 0.2, 1.0 / config.imaging_sonar.rate)
+    if config.sidescan.enabled:  # on the survey legs
+        sss_t = np.arange(t0, t1 - 0.2, 1.0 / config.sidescan.rate)
+        streams["sss"] = sss_t[np.interp(sss_t, traj.times, traj.phase) < 0.01]
     if config.photo_passes:
         cam_t = np.arange(t0, t1, 1.0 / config.camera.rate)
         in_photo = np.interp(cam_t, traj.times, traj.phase) > 0.99
@@ -104,8 +112,11 @@ def _write_log(path: Path, scene: Scene, traj, nav, config: SimConfig) -> np.nda
     angles = mbes_angles(config.mbes)
     sonar_dirs = mbes_directions(angles)
     mount = _sonar_mount_quat(config.mbes.message)
+    sss = SideScan(rays, config.sidescan, config.seed) if "sss" in streams else None
+    grid = LocalGrid(config.origin_lon, config.origin_lat)
     cov_dr = np.zeros((6, 6))
-    with LogWriter(path, config.format) as w, progress("simulating dive", total=len(events)) as advance:
+    xtf = XtfWriter(path.parent / SIDESCAN_NAME, frequency_khz=config.sidescan.frequency_khz) if sss else nullcontext()
+    with LogWriter(path, config.format) as w, xtf as xw, progress("simulating dive", total=len(events)) as advance:
         for t_rec, _, stream, i in events:
             advance(1)
             if stream == "tf":
@@ -141,6 +152,18 @@ def _write_log(path: Path, scene: Scene, traj, nav, config: SimConfig) -> np.nda
                 ping = simulate_ping(rays, config.mbes, t, lambda ts: truth.interpolate(ts)[:2],
                                      np.random.default_rng([config.seed, 5, i]))
                 _write_ping(w, config, ping, angles, sonar_dirs, t_rec)
+            elif stream == "sss":  # the payload's own log: its clock, the vehicle's fix, true heading, altitude
+                t = float(streams["sss"][i])
+                pos, quat, _ = truth.interpolate([t])
+                r_wb = quat_to_matrix(quat[0])
+                port, starboard = sss.ping(r_wb, pos[0], np.random.default_rng([config.seed, 9, i]))
+                lon, lat = grid.to_geographic(grid.origin[0] + pos[0, 0], grid.origin[1] + pos[0, 1])
+                heading = grid.true_heading(grid.origin[0] + pos[0, 0], grid.origin[1] + pos[0, 1],
+                                            np.rad2deg(np.arctan2(r_wb[0, 0], r_wb[1, 0])))
+                altitude = float(pos[0, 2] - scene.seabed.height(pos[0, 0], pos[0, 1]))
+                xw.write(SidescanPing(i, SIDESCAN_EPOCH + t, float(lon), float(lat), float(heading), altitude,
+                                      float(-pos[0, 2]), SOUND_SPEED, port.astype(np.float32),
+                                      starboard.astype(np.float32), config.sidescan.range, config.sidescan.range))
             elif stream == "fls":
                 t = float(streams["fls"][i])
                 pos, quat, _ = truth.interpolate([t])
@@ -218,9 +241,12 @@ def _write_tank_log(path: Path, scene: Scene, config: SimConfig) -> tuple[np.nda
     return times, world_from_head
 
 
-def _write_truth(folder: Path, scene: Scene, times: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> None:
-    """The true track (body poses at the sensor times), the scene and each object as meshes, objects.json."""
+def _write_truth(folder: Path, scene: Scene, times: np.ndarray, pos: np.ndarray, quat: np.ndarray,
+                 config: SimConfig) -> None:
+    """The true track (body poses at the sensor times), the scene and each object as meshes, objects.json, and
+    where the scene's frame lies on the Earth (georef.json: its UTM zone and origin)."""
     folder.mkdir()
+    (folder / "georef.json").write_text(dumps(LocalGrid(config.origin_lon, config.origin_lat).as_dict()))
     with (folder / "trajectory.csv").open("w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(["t", "x", "y", "z", "qx", "qy", "qz", "qw"])

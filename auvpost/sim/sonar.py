@@ -9,9 +9,10 @@ from __future__ import annotations
 import numpy as np
 from rosbags.typesys import get_types_from_msg
 
-from auvpost.sim.config import EchoConfig, ImagingSonarConfig, ScanningSonarConfig
-from auvpost.sim.scene import STEEL
+from auvpost.sim.config import EchoConfig, ImagingSonarConfig, ScanningSonarConfig, SidescanSimConfig
+from auvpost.sim.scene import SAND, STEEL
 from auvpost.sim.sensors import RayScene
+from auvpost.sim.texture import fbm
 
 SCAN_LINE_TYPE = "scanning_sonar_msgs/msg/ScanLine"
 SCAN_LINE_DEFINITION = """
@@ -39,14 +40,15 @@ def bin_centres(range_m: float, bins: int) -> np.ndarray:
 
 
 class BeamBundle:
-    """The rays of one beam about its axis: horizontal offsets h and elevations v (rad, head frame), with the
-    beam pattern's weights (Gaussian across the width, whose full width at half power is the beamwidth; flat
-    over the vertical aperture), summing to 1."""
+    """The rays of one beam about its axis: horizontal offsets h and elevations v (rad, head frame; the axis at
+    elevation −tilt), with the beam pattern's weights (Gaussian across the width, whose full width at half power
+    is the beamwidth; flat over the vertical aperture), summing to 1."""
 
-    def __init__(self, beamwidth_deg: float, aperture_deg: float) -> None:
+    def __init__(self, beamwidth_deg: float, aperture_deg: float, *, samples: tuple[int, int] = BEAM_SAMPLES,
+                 tilt_deg: float = 0.0) -> None:
         bw = np.deg2rad(beamwidth_deg)
-        h = np.linspace(-1.5 * bw, 1.5 * bw, BEAM_SAMPLES[0])
-        v = np.linspace(-0.5, 0.5, BEAM_SAMPLES[1]) * np.deg2rad(aperture_deg)
+        h = np.linspace(-1.5 * bw, 1.5 * bw, samples[0])
+        v = np.linspace(-0.5, 0.5, samples[1]) * np.deg2rad(aperture_deg) - np.deg2rad(tilt_deg)
         self.h, self.v = (a.ravel() for a in np.meshgrid(h, v))
         self.spacing = (float(h[1] - h[0]), float(v[1] - v[0]))  # rad between rays across the width, the aperture
         weight = np.exp(-0.5 * (self.h / (bw / 2.3548)) ** 2)
@@ -65,12 +67,13 @@ class BeamBundle:
 
 def echo_profiles(rays: RayScene, origin: np.ndarray, bundle: np.ndarray, weight: np.ndarray,
                   spacing: tuple[float, float], range_m: float, bins: int, cfg: EchoConfig,
-                  rng: np.random.Generator) -> np.ndarray:
-    """(beams, bins) uint8 intensities of beams whose rays start at origin: bundle is (3, beams, rays, 3, world),
+                  rng: np.random.Generator, *, texture=None) -> np.ndarray:
+    """(beams, bins) intensities of beams whose rays start at origin: bundle is (3, beams, rays, 3, world),
     each ray's direction and its derivatives by azimuth and elevation, rays `spacing` rad apart in each. A ray
     stands for the surface patch its share of the beam ensonifies: its echo (Lambertian, steel brighter, times its
-    pattern weight) spreads over the range that patch spans, r · Σ |n · ∂d| δ / |n · d| — a bin where a wall faces
-    the head, many where the beam grazes a seabed."""
+    pattern weight, times texture(points, materials) where given: the seabed's backscatter) spreads over the
+    range that patch spans, r · Σ |n · ∂d| δ / |n · d| — a bin where a wall faces the head, many where the beam
+    grazes a seabed. Quantise with to_uint."""
     beams, k = bundle.shape[1:3]
     flat, d_a, d_v = (b.reshape(-1, 3) for b in bundle)
     hit = rays.cast(np.asarray(origin, float)[None], flat)
@@ -83,8 +86,11 @@ def echo_profiles(rays: RayScene, origin: np.ndarray, bundle: np.ndarray, weight
     lo = np.floor((t - spread / 2) / size)
     hi = np.floor((t + spread / 2) / size)
     inside = hit["hit"] & (lo < bins)
-    lo, hi = lo[inside].astype(np.int64), np.minimum(hi[inside], bins - 1).astype(np.int64)
+    lo = np.maximum(lo[inside], 0).astype(np.int64)
+    hi = np.clip(hi[inside], 0, bins - 1).astype(np.int64)
     energy = (np.where(hit["material"] == STEEL, 1.3, 1.0) * cos_inc * np.tile(weight, beams))[inside]
+    if texture is not None:
+        energy = energy * texture(origin + flat[inside] * t[inside, None], hit["material"][inside])
     density = energy / (hi - lo + 1)  # per bin of the patch's span
     row = np.repeat(np.arange(beams), k)[inside] * (bins + 1)
     diff = np.zeros(beams * (bins + 1))
@@ -100,8 +106,12 @@ def echo_profiles(rays: RayScene, origin: np.ndarray, bundle: np.ndarray, weight
         multipath[:, dst[keep]] = cfg.multipath * echo[:, src[keep]]
         echo += multipath
     r = bin_centres(range_m, bins)
-    out = echo + cfg.ringdown * np.exp(-r / cfg.ringdown_length) + rng.rayleigh(cfg.noise, echo.shape)
-    return np.clip(np.round(out), 0, 255).astype(np.uint8)
+    return echo + cfg.ringdown * np.exp(-r / cfg.ringdown_length) + rng.rayleigh(cfg.noise, echo.shape)
+
+
+def to_uint(values: np.ndarray, dtype=np.uint8) -> np.ndarray:
+    """Intensities rounded and clipped to an unsigned integer type (a sonar's 8- or 16-bit samples)."""
+    return np.clip(np.round(values), 0, np.iinfo(dtype).max).astype(dtype)
 
 
 class ScanningSonar:
@@ -120,7 +130,8 @@ class ScanningSonar:
         """The scan line's intensities (uint8 per bin, from the head out) at a head step."""
         cfg = self.cfg
         dirs = self.bundle.directions(np.array([self.angle(step)])) @ self.rotation.T
-        return echo_profiles(self.rays, self.origin, dirs, self.bundle.weight, self.bundle.spacing, cfg.range, cfg.bins, cfg, rng)[0]
+        return to_uint(echo_profiles(self.rays, self.origin, dirs, self.bundle.weight, self.bundle.spacing, cfg.range,
+                                     cfg.bins, cfg, rng)[0])
 
 
 def fls_mount_rotation(tilt_deg: float) -> np.ndarray:
@@ -151,4 +162,33 @@ class ImagingSonar:
         r_ws = r_wb @ self.r_bs
         dirs = self.bundle.directions(self.azimuths) @ r_ws.T
         origin = position + r_wb @ self.mount
-        return echo_profiles(self.rays, origin, dirs, self.bundle.weight, self.bundle.spacing, cfg.range, cfg.bins, cfg, rng).T
+        return to_uint(echo_profiles(self.rays, origin, dirs, self.bundle.weight, self.bundle.spacing, cfg.range,
+                                     cfg.bins, cfg, rng).T)
+
+
+class SideScan:
+    """Pings of a side-scan sonar on the vehicle: a beam to each side (port +y, starboard −y of base_link),
+    narrow along track, its wide vertical aperture tilted down; the seabed's backscatter varies with a texture."""
+
+    def __init__(self, rays: RayScene, cfg: SidescanSimConfig, seed: int) -> None:
+        self.rays, self.cfg, self.seed = rays, cfg, seed
+        self.mount = np.asarray(cfg.mount_xyz, float)
+        self.bundle = BeamBundle(cfg.beamwidth_deg, cfg.vertical_aperture_deg, samples=(3, cfg.rays),
+                                 tilt_deg=cfg.tilt_deg)
+
+    def _texture(self, points: np.ndarray, material: np.ndarray) -> np.ndarray:
+        """Patches of coarser and finer sediment on the seabed (0.5–1.3), the structures as they are."""
+        patch = 0.5 + 0.8 * fbm(points, seed=self.seed + 31, scale=12.0, octaves=3)
+        return np.where(material == SAND, patch, 1.0)
+
+    def ping(self, r_wb: np.ndarray, position: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """(port, starboard) uint16 samples from nadir outwards at the vehicle pose (R_world←base, its origin)."""
+        cfg = self.cfg
+        origin = position + r_wb @ self.mount
+        sides = []
+        for azimuth in (np.pi / 2, -np.pi / 2):
+            dirs = self.bundle.directions(np.array([azimuth])) @ r_wb.T
+            sides.append(to_uint(echo_profiles(self.rays, origin, dirs, self.bundle.weight, self.bundle.spacing,
+                                               cfg.range, cfg.samples, cfg, rng, texture=self._texture)[0],
+                                 np.uint16))
+        return sides[0], sides[1]

@@ -1,0 +1,72 @@
+"""The simulator's side-scan (XTF beside the ROS log, the scene placed on the Earth by truth/georef.json): its
+fixes and headings as a survey payload logs them, the mosaic in the scene's CRS over the objects."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from auvpost.geometry import quat_to_matrix
+from auvpost.io.geo import Projection
+from auvpost.io.xtf import XtfFile
+from auvpost.sim.dive import SIDESCAN_EPOCH
+from tests.helpers import run_cli
+
+
+@pytest.fixture(scope="module")
+def flat_survey(tmp_path_factory):
+    root = tmp_path_factory.mktemp("sss_sim")
+    dive = root / "dive"
+    result = run_cli("simulate", "--scene", "flat", "--out", dive, "--no-photo", "--sidescan", "--duration", "80")
+    assert result.exit_code == 0, result.stderr
+    result = run_cli("sidescan", dive / "sidescan.xtf", "--out", root / "ws")
+    assert result.exit_code == 0, result.stderr
+    return dive, root / "ws" / "sidescan"
+
+
+def test_the_payloads_fixes_and_headings_are_the_true_track_on_the_earth(flat_survey):
+    dive, _ = flat_survey
+    geo = json.loads((dive / "truth" / "georef.json").read_text())
+    with (dive / "truth" / "trajectory.csv").open() as fh:
+        rows = np.array([[float(v) for v in row] for row in list(csv.reader(fh))[1:]])
+    with XtfFile(dive / "sidescan.xtf") as xtf:
+        pings = list(xtf.pings())
+    assert len(pings) > 300 and xtf.geographic
+    t = np.array([p.t for p in pings]) - SIDESCAN_EPOCH
+    projection = Projection(geo["crs"])
+    east, north = projection.to_map([p.x for p in pings], [p.y for p in pings])
+    true_x = np.interp(t, rows[:, 0], rows[:, 1])
+    true_y = np.interp(t, rows[:, 0], rows[:, 2])
+    assert np.abs(east - geo["origin_easting"] - true_x).max() < 0.05
+    assert np.abs(north - geo["origin_northing"] - true_y).max() < 0.05
+    # the logged heading is true north's; on the grid it is the vehicle's yaw (x east, y north of the zone)
+    grid = projection.grid_heading([p.x for p in pings], [p.y for p in pings], [p.heading for p in pings])
+    k = np.searchsorted(rows[:, 0], t).clip(0, len(rows) - 1)
+    forward = np.array([quat_to_matrix(q)[:, 0] for q in rows[k, 4:8]])
+    yaw = np.rad2deg(np.arctan2(forward[:, 0], forward[:, 1])) % 360
+    wrapped = (grid - yaw + 180) % 360 - 180
+    assert np.median(np.abs(wrapped)) < 1e-3  # against the nearest true pose's yaw (in turns it differs)
+    convergence = (np.array([p.heading for p in pings]) - grid + 180) % 360 - 180
+    assert 1.0 < np.median(np.abs(convergence)) < 3.0  # 5.73° E in zone 31 (3° E) at 59° N: ≈ 2.3° between the norths
+
+
+def test_the_mosaic_lies_in_the_scenes_crs_over_its_objects(flat_survey):
+    import rasterio
+
+    dive, products = flat_survey
+    geo = json.loads((dive / "truth" / "georef.json").read_text())
+    slab = json.loads((dive / "truth" / "objects.json").read_text())["objects"][0]
+    with rasterio.open(products / "mosaic.tif") as ds:
+        assert ds.crs.to_string() == geo["crs"]
+        lo = np.array(slab["bbox_min"][:2]) + [geo["origin_easting"], geo["origin_northing"]]
+        hi = np.array(slab["bbox_max"][:2]) + [geo["origin_easting"], geo["origin_northing"]]
+        window = rasterio.windows.from_bounds(lo[0], lo[1], hi[0], hi[1], ds.transform)
+        over = ds.read(1, window=window)
+    assert over.size > 500 and np.isfinite(over).mean() > 0.9  # the survey's swaths cover the slab
+    summary = json.loads((products / "summary.json").read_text())
+    assert summary["crs"] == geo["crs"] and summary["lines"][0]["fixes"] == summary["lines"][0]["pings"]
+    # the bottom track follows the true altitude (7 m over the flat scene), within the beam's first-return offset
+    assert abs(summary["lines"][0]["altitude_m"]["median"] - summary["lines"][0]["logged_altitude_median_m"]) < 1.0
