@@ -11,8 +11,11 @@ import pytest
 
 from tests.helpers import assert_clean_error, run_cli
 
-LINE = Path(__file__).resolve().parents[2].parent / "shared" / "realdata" / "xtf" / "scotsman-iver2.xtf"
-pytestmark = pytest.mark.skipif(not LINE.exists(), reason="the real-data folder is not beside the repository")
+# the project's real files sit beside the checkout (../shared/realdata); a clone elsewhere on this machine finds
+# them at the workplace's own path
+_CANDIDATES = [Path(__file__).resolve().parents[2].parent / "shared", Path("/work/shared")]
+LINE = next((c for c in _CANDIDATES if c.exists()), _CANDIDATES[0]) / "realdata" / "xtf" / "scotsman-iver2.xtf"
+pytestmark = pytest.mark.skipif(not LINE.exists(), reason=f"the real-data folder is not at {', '.join(map(str, _CANDIDATES))}")
 
 
 @pytest.fixture(scope="module")
