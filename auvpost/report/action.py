@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import tifffile
 import yaml
+from PIL import Image
 
 from auvpost.config import as_dict
 from auvpost.io.exports import hillshade
@@ -26,7 +27,9 @@ from auvpost.report.config import ReportConfig
 from auvpost.report.errors import ReportError
 
 STEP = "report"
-STEPS = ("ingest", "map", "reference", "reconstruct", "plan/coverage")
+STEPS = ("ingest", "map", "sidescan", "reference", "reconstruct", "plan/coverage")
+CONTACT_KEYS = ("id", "file", "ping", "channel", "sample", "x", "y", "lat", "lon", "height", "score", "looks")
+SNIPPET = (48, 3.0)  # a contact's snippet: pings either side, m of ground range either side
 AUDIT_KEYS = ("frames_total", "frames_with_model_in_view", "frames_referenced", "frames_referenced_by_tracking",
               "frames_ambiguous", "wrong_identifications", "frames_with_4_cps_visible", "referenced_share_of_those")
 AUDIT_ERRORS = ("nav_error_m", "nav_depth_error_m", "nav_heading_error_deg", "predicted_position_sigma_m",
@@ -92,8 +95,9 @@ def dive_section(ws: Workspace, cfg: ReportConfig) -> dict:
     """Everything the report shows of one workspace: numbers and figures (PNG bytes)."""
     info = _load_json(ws.step_dir("ingest") / "info.json")
     summary = _load_json(ws.step_dir("map") / "summary.json")
-    if info is None and summary is None:
-        raise ReportError(f"workspace {ws.root} has no finished step to report", hint="run `auvpost run` or `auvpost map` first")
+    if info is None and summary is None and not (ws.step_dir("sidescan") / MARKER).exists():
+        raise ReportError(f"workspace {ws.root} has no finished step to report",
+                          hint="run `auvpost run`, `auvpost map` or `auvpost sidescan` first")
     section: dict = {"name": ws.root.name, "workspace": str(ws.root), "figures": {}, "timings": {}}
     for step in (*STEPS, *plan_steps(ws)):
         marker = ws.marker(step)
@@ -155,10 +159,40 @@ def dive_section(ws: Workspace, cfg: ReportConfig) -> dict:
         if summary:
             section["figures"]["plans"] = figures.plans(elevation, extent,
                                                         {n: p["path"] for n, p in plans.items()}, detections, cfg.dpi)
+    _sidescan(ws, section, cfg)
     if section["timings"]:
         section["figures"]["timings"] = figures.timings(section["timings"], cfg.dpi)
     section["views"] = _views(ws, cfg, detections, plans, nav, truth) if cfg.views else {}
     return section
+
+
+def _sidescan(ws: Workspace, section: dict, cfg: ReportConfig) -> None:
+    """The side-scan step's products: its lines, the mosaic with the contacts, each line's waterfall, and a
+    snippet of the waterfall around each contact."""
+    folder = ws.step_dir("sidescan")
+    summary = _load_json(folder / "summary.json")
+    if not summary:
+        return
+    contacts = json.loads((folder / "contacts.json").read_text())
+    section["sidescan"] = {"crs": summary["crs"], "lines": len(summary["lines"]),
+                           "pings": sum(line["pings"] for line in summary["lines"]), "contacts": len(contacts)}
+    section["contacts"] = [{k: c.get(k) for k in CONTACT_KEYS} for c in contacts]
+    section["figures"]["side-scan mosaic"] = figures.mosaic(folder / "mosaic.tif", contacts, cfg.dpi)
+    cells = {line["file"]: line["ground_cell_m"] for line in summary["lines"]}
+    for line in summary["lines"]:
+        stem = Path(line["file"]).stem
+        waterfall = np.asarray(Image.open(folder / f"waterfall_{stem}.png"))
+        section["figures"][f"side-scan waterfall {line['file']}"] = figures.picture(waterfall, 1000)
+        half = waterfall.shape[1] // 2
+        for c in (c for c in contacts if c["file"] == line["file"]):
+            b = int(round(c["ground_range"] / cells[c["file"]]))
+            col = half - 1 - b if c["channel"] == "port" else half + b
+            reach = int(round(SNIPPET[1] / cells[c["file"]]))
+            rows = slice(max(0, c["ping"] - SNIPPET[0]), c["ping"] + SNIPPET[0])
+            crop = waterfall[rows, max(0, col - reach): col + reach]
+            if crop.size:
+                section["figures"][f"side-scan {c['id']}: {c['channel']}, ping {c['ping']}, {c['height']:.1f} m high"] = \
+                    figures.picture(crop, 240)
 
 
 def _views(ws: Workspace, cfg: ReportConfig, detections: list[dict], plans: dict[str, dict], nav: np.ndarray | None,
@@ -226,11 +260,12 @@ h1+section.part{break-before:auto}
 FIGURE_PARTS = {"trajectory": "Navigation", "navigation error": "Navigation", "elevation": "Map", "information": "Map",
                 "occupancy slices": "Map", "navigation audit (stereo referencing)": "Navigation audit",
                 "plans": "Plans for the next dive", "timings": "Timings"}
+SIDESCAN_FIGURES = "side-scan"  # the prefix of the side-scan part's figures
 
 
 def _dive_parts(s: dict, index: int) -> dict[str, list[str]]:
     """The parts of a dive's section, in reading order, each a list of HTML pieces."""
-    parts: dict[str, list[str]] = {k: [] for k in ("Dive", "Navigation", "Map", "3D scene", "Navigation audit",
+    parts: dict[str, list[str]] = {k: [] for k in ("Dive", "Navigation", "Map", "Side-scan", "3D scene", "Navigation audit",
                                                    "3D model", "Coverage audit", "Plans for the next dive", "Timings")}
     if "dive" in s:
         parts["Dive"].append(_table(["log", "duration s", "messages"], [[s["dive"]["path"], s["dive"]["duration_s"], s["dive"]["messages"]]]))
@@ -245,8 +280,12 @@ def _dive_parts(s: dict, index: int) -> dict[str, list[str]]:
         parts["Map"].append(_table(["detection", "centroid", "height m", "area m²", "score", "matched object"],
                                    [[d["id"], d["centroid"], d["height"], d["area"], d["score"], d["matched_object"]]
                                     for d in s["detections"]]))
+    if "sidescan" in s:
+        parts["Side-scan"].append(_fields(s["sidescan"]))
+        parts["Side-scan"].append(_table(list(CONTACT_KEYS), [[c[k] for k in CONTACT_KEYS] for c in s["contacts"]]))
     for name, png in s["figures"].items():
-        parts[FIGURE_PARTS.get(name, "Map")].append(_img(png, name))
+        part = "Side-scan" if name.startswith(SIDESCAN_FIGURES) else FIGURE_PARTS.get(name, "Map")
+        parts[part].append(_img(png, name))
     for k, (name, view) in enumerate(s["views"].items()):  # each view in the part of its name
         parts[name].append(f'<div class="view">{views.figure_html(view["figure"], f"view-{index}-{k}")}</div>'
                                  + _img(view["still"], name, "still"))

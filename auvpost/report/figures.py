@@ -9,6 +9,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from PIL import Image  # noqa: E402
 
 
 def _png(fig, dpi: int) -> bytes:
@@ -84,6 +85,39 @@ def grid(values: np.ndarray, extent: tuple[float, float, float, float], title: s
     ax.set_xlabel("x east (m)")
     ax.set_ylabel("y north (m)")
     return _png(fig, dpi)
+
+
+def mosaic(path, contacts: list[dict], dpi: int) -> bytes:
+    """The side-scan mosaic (grey, its projected CRS) with the contacts ringed and named."""
+    import rasterio
+
+    with rasterio.open(path) as ds:
+        step = max(1, int(np.ceil(max(ds.width, ds.height) / 1600)))  # an overview's worth of cells for the page
+        values = ds.read(1, out_shape=(ds.height // step, ds.width // step))
+        b = ds.bounds
+        crs = ds.crs.to_string()
+    fig, ax = plt.subplots(figsize=(7, 6))
+    ax.imshow(np.clip(np.nan_to_num(values, nan=0.0) / 3.0, 0, 1), cmap="gray", extent=(b.left, b.right, b.bottom, b.top),
+              interpolation="nearest")
+    for c in contacts:
+        ax.add_patch(plt.Circle((c["x"], c["y"]), 2.0, fill=False, ec="red", lw=1.5))
+        ax.annotate(c["id"], (c["x"], c["y"]), xytext=(4, 4), textcoords="offset points", color="red", fontsize=8)
+    ax.set_title(f"side-scan mosaic, {crs}")
+    ax.set_xlabel("easting (m)")
+    ax.set_ylabel("northing (m)")
+    ax.ticklabel_format(useOffset=False, style="plain")
+    ax.tick_params(axis="x", labelrotation=45)
+    return _png(fig, dpi)
+
+
+def picture(pixels: np.ndarray, width: int) -> bytes:
+    """An image (a waterfall, a snippet of it) as PNG, scaled to a width in pixels."""
+    image = Image.fromarray(pixels)
+    scale = width / image.width
+    image = image.resize((width, max(1, int(round(image.height * scale)))), Image.NEAREST if scale > 1 else Image.BILINEAR)
+    buf = io.BytesIO()
+    image.save(buf, format="PNG")
+    return buf.getvalue()
 
 
 def plans(elevation: np.ndarray, extent: tuple[float, float, float, float], paths: dict[str, np.ndarray],

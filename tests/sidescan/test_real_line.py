@@ -57,6 +57,21 @@ def test_the_waterfall_mosaic_and_the_wreck(products):
     assert len(contacts) <= 4
 
 
+def test_the_report_shows_the_lines_mosaic_and_contacts(products):
+    ws = products.parent
+    result = run_cli("report", ws, "--out", ws)
+    assert result.exit_code == 0, result.stderr
+    report = json.loads((ws / "report" / "report.json").read_text())["dives"][0]
+    contacts = json.loads((products / "contacts.json").read_text())
+    assert report["sidescan"] == {"crs": "EPSG:32619", "lines": 1, "pings": 461, "contacts": len(contacts)}
+    assert [c["id"] for c in report["contacts"]] == [c["id"] for c in contacts]
+    names = list(report["figures"])
+    assert "side-scan mosaic" in names and "side-scan waterfall scotsman-iver2.xtf" in names
+    assert sum(n.startswith("side-scan contact_") for n in names) == len(contacts)  # a snippet each
+    page = (ws / "report" / "report.html").read_text()
+    assert "<h3>Side-scan</h3>" in page
+
+
 def test_damaged_lines_are_one_clear_line(tmp_path):
     raw = LINE.read_bytes()
     truncated = tmp_path / "truncated.xtf"
