@@ -116,20 +116,21 @@ def check(spec: CustomTopic, msgtype: str, fielddefs: dict) -> None:
                                    "position and orientation a message with x, y, z (, w)")
 
 
-def _get(msg: object, path: str) -> object:
+def value_at(msg: object, path: str) -> object:
+    """The value of a dotted field path in a deserialised message."""
     for part in path.split("."):
         msg = getattr(msg, part)
     return msg
 
 
 def _number(msg: object, value: str | float) -> float:
-    return float(_get(msg, value)) if isinstance(value, str) else float(value)
+    return float(value_at(msg, value)) if isinstance(value, str) else float(value)
 
 
 def profile(msg: object, spec: CustomTopic, detector: ReturnDetector, *, max_range: float) -> SonarPing:
     """One declared scan line → a one-beam SonarPing: the beam along the head's angle in the sensor's x–y plane,
     its range the first return along the bins (first_returns); +inf where it has none."""
-    inten = np.asarray(_get(msg, spec.intensities), float).ravel()
+    inten = np.asarray(value_at(msg, spec.intensities), float).ravel()
     n = inten.size
     if n == 0:
         raise ValueError(f"a scan line with no bins (field '{spec.intensities}' is empty)")
@@ -155,7 +156,7 @@ def profile(msg: object, spec: CustomTopic, detector: ReturnDetector, *, max_ran
 
 def navigation(msg: object, spec: CustomTopic) -> NavSample:
     """One declared navigation message → a NavSample (no covariance)."""
-    p, q = _get(msg, spec.position), _get(msg, spec.orientation)
+    p, q = value_at(msg, spec.position), value_at(msg, spec.orientation)
     quat = np.array([q.x, q.y, q.z, q.w], float)
     norm = np.linalg.norm(quat)
     if not (np.isfinite(norm) and norm > 0):

@@ -31,7 +31,7 @@ SONAR_TYPES = (
     "marine_acoustic_msgs/msg/RawSonarImage",
     "acoustic_msgs/msg/RawSonarImage",
 )
-IMAGING_SONAR_TYPES = SONAR_TYPES[-4:]  # images of intensities: their returns less sure than an MBES's detections
+IMAGING_SONAR_TYPES = tuple(t for t in SONAR_TYPES if t.endswith("SonarImage"))  # intensities, not detections
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
 CAMERA_INFO_TYPE = "sensor_msgs/msg/CameraInfo"
 TF_TYPE = "tf2_msgs/msg/TFMessage"

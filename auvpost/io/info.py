@@ -74,9 +74,7 @@ def _observe(entry: dict, msg: object) -> None:
     path = entry["suggested"].get("angle")
     if path is None:
         return
-    value = msg
-    for part in path.split("."):
-        value = getattr(value, part)
+    value = custom.value_at(msg, path)
     lo, hi = entry.get("_angles", (float("inf"), float("-inf")))
     entry["_angles"] = (min(lo, float(value)), max(hi, float(value)))
 

@@ -60,7 +60,9 @@ class XtfFile:
         self.channels: list[XtfChannel] = []
 
     def __enter__(self) -> XtfFile:
-        header = next(self._packets(types=[_SONAR]), None)
+        packets = self._packets(types=[_SONAR])
+        header = next(packets, None)
+        packets.close()  # the file header is all this needs: the file closes
         if header is None:
             raise IngestError(f"{self.path} is empty", hint="re-copy it from the vehicle")
         self.geographic = int(header.NavUnits) == NAV_UNITS_DEGREES

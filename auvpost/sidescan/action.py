@@ -77,9 +77,7 @@ def process_line(path: Path, config: Config) -> Line:
     norm = normalise(ground_range(profiles, spacing, altitude, cell))
     heading = _smoothed_heading(np.array([p.heading for p in pings]))
     along = _along_spacing(x, y, geographic)
-    contacts = find_contacts(norm, altitude, cell, along, shadow=sc.shadow, highlight=sc.highlight,
-                             min_shadow_area=sc.min_shadow_area, min_height=sc.min_height, nadir=sc.nadir,
-                             merge=sc.merge, sides=SIDES)
+    contacts = find_contacts(norm, altitude, cell, along, sc, SIDES)
     return Line(path, x, y, heading, altitude, np.array([p.altitude for p in pings]), spacing, cell, norm,
                 geographic, contacts)
 

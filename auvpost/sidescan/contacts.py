@@ -8,6 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from auvpost.sidescan.config import SidescanConfig
+
 
 @dataclass(frozen=True)
 class Contact:
@@ -21,13 +23,13 @@ class Contact:
     score: float  # the shadow's depth × the highlight's contrast × √(shadow area, m²)
 
 
-def find_contacts(norm: np.ndarray, altitude: np.ndarray, cell: float, along_spacing: np.ndarray, *,
-                  shadow: float = 0.35, highlight: float = 1.6, min_shadow_area: float = 0.5,
-                  min_height: float = 0.2, nadir: float = 1.0, merge: float = 1.0, sides: tuple[str, str] = ("port", "starboard"),
-                  ) -> list[Contact]:
+def find_contacts(norm: np.ndarray, altitude: np.ndarray, cell: float, along_spacing: np.ndarray,
+                  config: SidescanConfig, sides: tuple[str, str]) -> list[Contact]:
     """Contacts in a normalised waterfall (pings, sides, ground bins of `cell` m; the seabed ≈ 1): connected
-    regions darker than `shadow` (after a 3 × 3 median), of at least `min_shadow_area` m², past the `nadir` band,
-    with cells brighter than `highlight` within 2 m before their near edge; along_spacing: m between pings."""
+    regions darker than `config.shadow` (after a 3 × 3 median), of at least `min_shadow_area` m², past the
+    `nadir` band, with cells brighter than `highlight` within 2 m before their near edge; along_spacing: m between
+    pings."""
+    shadow, highlight, nadir, merge = config.shadow, config.highlight, config.nadir, config.merge
     out: list[Contact] = []
     pings, _, bins = norm.shape
     g = (np.arange(bins) + 0.5) * cell
@@ -45,7 +47,7 @@ def find_contacts(norm: np.ndarray, altitude: np.ndarray, cell: float, along_spa
             mask = labels[sl] == region
             rows = np.arange(sl[0].start, sl[0].stop)
             area = float((mask * along_spacing[rows, None]).sum() * cell)
-            if area < min_shadow_area:
+            if area < config.min_shadow_area:
                 continue
             near = np.array([np.argmax(m) if m.any() else -1 for m in mask]) + sl[1].start  # per row
             far = np.array([len(m) - 1 - np.argmax(m[::-1]) if m.any() else -1 for m in mask]) + sl[1].start
@@ -68,7 +70,7 @@ def find_contacts(norm: np.ndarray, altitude: np.ndarray, cell: float, along_spa
             length = float(np.median(g[far[use]] - g[near[use]])) + cell
             h_alt = float(np.nanmedian(altitude[lit_rows]))
             height = h_alt * length / (r_start + length)
-            if height < min_height:
+            if height < config.min_height:
                 continue
             out.append(Contact(
                 side=side, ping=int(lit_rows[np.argmax(lit)]), ground_range=float(np.median(lit_g)),

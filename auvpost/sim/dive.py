@@ -113,7 +113,7 @@ def _write_log(path: Path, scene: Scene, traj, nav, config: SimConfig) -> np.nda
     sonar_dirs = mbes_directions(angles)
     mount = _sonar_mount_quat(config.mbes.message)
     sss = SideScan(rays, config.sidescan, config.seed) if "sss" in streams else None
-    grid = LocalGrid(config.origin_lon, config.origin_lat)
+    grid = LocalGrid(config.origin_lon, config.origin_lat) if sss else None
     cov_dr = np.zeros((6, 6))
     xtf = XtfWriter(path.parent / SIDESCAN_NAME, frequency_khz=config.sidescan.frequency_khz) if sss else nullcontext()
     with LogWriter(path, config.format) as w, xtf as xw, progress("simulating dive", total=len(events)) as advance:
