@@ -19,6 +19,12 @@ from auvpost.io.writer import LogFormat, LogWriter
 from auvpost.io.truth import load_trajectory
 
 
+# the project's real instrument files sit beside the checkout (../shared/realdata); a clone elsewhere on this
+# machine finds them at the workplace's own path
+_SHARED = [Path(__file__).resolve().parents[1].parent / "shared", Path("/work/shared")]
+REALDATA = next((c for c in _SHARED if c.exists()), _SHARED[0]) / "realdata"
+
+
 def run_cli(*args: str):
     """Invoke auvpost in-process; returns the click Result (exit_code, stdout, stderr)."""
     return CliRunner().invoke(app, [str(a) for a in args])

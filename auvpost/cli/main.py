@@ -83,14 +83,14 @@ def _read_overrides(nav_topic, sonar_topic, left_topic, right_topic) -> dict:
 @app.command()
 @guarded
 def info(
-    log_path: Annotated[Path, typer.Argument(metavar="LOG", help="A .bag, .mcap, .db3, ROS 2 bag folder, dive folder or .xtf side-scan line.")],
+    log_path: Annotated[Path, typer.Argument(metavar="LOG", help="A .bag, .mcap, .db3, ROS 2 bag folder, dive folder, .xtf side-scan line, or an echosounder's .kmall, .all or .gsf (or a folder of them).")],
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON for machines.")] = False,
     nav_topic: TopicOpt = None, sonar_topic: TopicOpt = None, left_topic: TopicOpt = None, right_topic: TopicOpt = None,
     config: ConfigOpt = None,
 ) -> None:
     """Duration, topics (type, count, rate, role) and per-role timing health of a dive log."""
     from auvpost.config import load_config
-    from auvpost.io.bag import DiveLog
+    from auvpost.io.dive import open_log
     from auvpost.io.info import log_info
     from auvpost.io.xtf import XTF_SUFFIX, xtf_info
 
@@ -113,17 +113,29 @@ def info(
         return
     cfg = load_config(dive_dir=log_path if log_path.is_dir() else None, config_file=config,
                       overrides=_read_overrides(nav_topic, sonar_topic, left_topic, right_topic))
-    with DiveLog(log_path, options=cfg.ingest) as dive:
+    with open_log(log_path, cfg.ingest) as dive:
         summary = log_info(dive)
     if as_json:
         typer.echo(json.dumps(summary, indent=2))
         return
     console = Console()
     console.print(f"[bold]{summary['path']}[/]  duration {summary['duration_s']:.1f} s, {summary['messages']} messages")
+    for f in summary.get("files", []):
+        extent = f["extent"]
+        console.print(f"  {Path(f['path']).name}: {f['format']}, {f['sonar']}, {f['pings']} pings "
+                      f"({f['ping_rate_hz']:.2f} Hz), {'/'.join(map(str, f['beams_per_ping']))} beams per ping"
+                      + (f", lon {extent['lon'][0]:.6f}…{extent['lon'][1]:.6f}, lat {extent['lat'][0]:.6f}…"
+                         f"{extent['lat'][1]:.6f}" if extent else ""), highlight=False)
+    if "georef" in summary:
+        g = summary["georef"]
+        console.print(f"  placed in {g['crs']}, local origin E {g['origin_easting']:.0f} N {g['origin_northing']:.0f}",
+                      highlight=False)
     table = Table("topic", "type", "count", "rate Hz", "role")
     for t in summary["topics"]:
         table.add_row(t["topic"], t["type"], str(t["count"]), f"{t['rate_hz']:.2f}", t["role"])
     console.print(table)
+    if not summary["roles"]:
+        return
     roles = Table("role", "stamp − record offset (mean ± std, s)", "largest gap s", "non-monotonic")
     for name, r in sorted(summary["roles"].items()):
         o = r["stamp_offset_s"]
@@ -156,6 +168,7 @@ def simulate(
     no_photo: Annotated[bool, typer.Option("--no-photo", help="Survey only, no stereo photo passes.")] = False,
     imaging_sonar: Annotated[bool, typer.Option("--imaging-sonar", help="Log a forward-looking imaging sonar too.")] = False,
     sidescan: Annotated[bool, typer.Option("--sidescan", help="Log a side-scan sonar on the survey legs (sidescan.xtf).")] = False,
+    gsf: Annotated[bool, typer.Option("--gsf", help="Also write the MBES soundings as GSF (dive.gsf), placed on the Earth.")] = False,
     extra_mesh: Annotated[Optional[Path], typer.Option(help="PLY/OBJ mesh placed as an extra object.")] = None,
     config: ConfigOpt = None,
 ) -> None:
@@ -181,6 +194,8 @@ def simulate(
         sim["imaging_sonar"] = {"enabled": True}
     if sidescan:
         sim["sidescan"] = {"enabled": True}
+    if gsf:
+        sim["gsf"] = True
     cfg = load_config(config_file=config, overrides={"sim": sim})
     path = run_simulation(cfg.sim, out)
     typer.echo(str(path))
@@ -195,11 +210,13 @@ def map_(
     objects: Annotated[Optional[Path], typer.Option(help="objects.yaml to match detections against.")] = None,
     static_pose: Annotated[Optional[str], typer.Option(help="Fixed sonar pose 'x y z qx qy qz qw' (tank, tripod).")] = None,
     nav_sigma: Annotated[Optional[float], typer.Option(help="σ (m) of the information map; default from the nav.")] = None,
+    crs: Annotated[Optional[str], typer.Option(help="Projected CRS of geographic positions, e.g. EPSG:32631; default their UTM zone.")] = None,
     force: ForceOpt = False,
     nav_topic: TopicOpt = None, sonar_topic: TopicOpt = None,
     config: ConfigOpt = None,
 ) -> None:
-    """Occupancy voxel map from the MBES, elevation and information maps, and the objects found in them."""
+    """Occupancy voxel map from the MBES (a ROS log, or an echosounder's .kmall, .all or .gsf), elevation and
+    information maps, and the objects found in them."""
     from auvpost.config import load_config
     from auvpost.io.dive import DiveInput
     from auvpost.io.workspace import Workspace
@@ -216,6 +233,8 @@ def map_(
             raise typer.BadParameter("expected 7 numbers: x y z qx qy qz qw", param_hint="--static-pose")
     if mapping:
         overrides["map"] = mapping
+    if crs:
+        overrides.setdefault("ingest", {})["crs"] = crs
     source = DiveInput.resolve(dive, objects=objects)
     cfg = load_config(dive_dir=source.folder, config_file=config, overrides=overrides)
     result = run(source, Workspace(out), cfg, force=force)

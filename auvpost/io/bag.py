@@ -62,7 +62,21 @@ class ReadOptions:
     max_nav_gap: float = 2.0  # s: longest navigation gap an interpolation may bridge
     stereo_tolerance: float = 0.005  # s: largest left/right stamp difference of a stereo pair
     body_frame: str = "base_link"  # the frame the navigation poses are of (REP-105)
+    crs: str | None = None  # projected CRS geographic positions are placed in (e.g. EPSG:32631); None: their UTM zone
+    origin: list[float] | None = None  # lon, lat (deg) of the world frame's origin: places a ROS log's ENU frame on
+    #                                    the Earth; None: a survey file's first position to the whole metre
     topics: TopicSelection = field(default_factory=TopicSelection)
+
+
+def declared_grid(options: ReadOptions):
+    """The local grid of a declared origin (ingest.origin, in ingest.crs or its UTM zone), or None."""
+    from auvpost.io.geo import LocalGrid
+
+    if options.origin is None:
+        return None
+    if len(options.origin) != 2:
+        raise IngestError(f"ingest.origin is {options.origin}", hint="give it as [longitude, latitude] in degrees")
+    return LocalGrid.at(*options.origin, crs=options.crs, rounded=False)
 
 
 def find_log(path: Path) -> Path:
@@ -140,6 +154,7 @@ class DiveLog:
         self.path = find_log(Path(path))
         self.options = options or ReadOptions()
         self._reader: AnyReader | None = None
+        self.georef = declared_grid(self.options)  # where the log's world frame lies on the Earth, where declared
 
     def __enter__(self) -> DiveLog:
         try:

@@ -7,7 +7,6 @@ from pathlib import Path
 import cv2
 import numba
 import numpy as np
-import tifffile
 
 from auvpost.io.workspace import atomic_path
 
@@ -28,30 +27,32 @@ def write_ply_points(path: Path, xyz: np.ndarray, fields: dict[str, np.ndarray] 
 
 
 def write_geotiff(path: Path, grid: np.ndarray, *, x0: float, y0: float, resolution: float, description: str,
-                  frame: str) -> None:
-    """Float32 GeoTIFF of a grid whose row 0 is the southern edge (y0) and column 0 the western (x0).
+                  frame: str = "", crs=None, origin: tuple[float, float] = (0.0, 0.0)) -> None:
+    """Float32 GeoTIFF (north up, NaN no data, deflate, with overviews) of a grid whose row 0 is the southern edge
+    (y0) and column 0 the western (x0), written by rasterio (GDAL) so that QGIS and GDAL read it as it is.
 
-    The grid is in a local ENU frame (no EPSG code): the GeoKeys declare a user-defined projected system and
-    name the frame in the citation; NaN is the no-data value (GDAL_NODATA tag).
-    """
-    rows = grid.shape[0]
-    north_up = np.ascontiguousarray(grid[::-1].astype(np.float32))
-    tie = (0.0, 0.0, 0.0, float(x0), float(y0 + rows * resolution), 0.0)
-    citation = f"auvpost local ENU frame '{frame}' (metres)"
-    geokeys = (1, 1, 0, 4,
-               1024, 0, 1, 1,  # GTModelType: projected
-               1025, 0, 1, 1,  # GTRasterType: pixel is area
-               1026, 34737, len(citation) + 1, 0,  # GTCitation
-               3072, 0, 1, 32767)  # ProjectedCSType: user-defined
-    extratags = [
-        (33550, "d", 3, (resolution, resolution, 0.0), False),
-        (33922, "d", 6, tie, False),
-        (34735, "H", len(geokeys), geokeys, False),
-        (34737, "s", 0, citation + "|", False),
-        (42113, "s", 0, "nan", False),
-    ]
+    With a crs (pyproj), x0 and y0 are relative to origin (a local grid's, in that CRS) and the file is placed in
+    the CRS with its EPSG code; without, the grid stays in the local frame, named in the file's tags."""
+    import rasterio
+    from rasterio.enums import Resampling
+    from rasterio.transform import from_origin
+
+    values = np.ascontiguousarray(grid[::-1].astype(np.float32))
+    rows, cols = values.shape
+    transform = from_origin(origin[0] + x0, origin[1] + y0 + rows * resolution, resolution, resolution)
+    tiled = rows >= 16 and cols >= 16
     with atomic_path(path) as tmp:
-        tifffile.imwrite(tmp, north_up, description=description, extratags=extratags, photometric="minisblack")
+        with rasterio.open(tmp, "w", driver="GTiff", height=rows, width=cols, count=1, dtype="float32",
+                           crs=crs.to_wkt() if crs is not None else None,
+                           nodata=float("nan"), compress="deflate", transform=transform, tiled=tiled,
+                           **({"blockxsize": 256, "blockysize": 256} if tiled and rows >= 256 and cols >= 256 else {})) as ds:
+            ds.write(values, 1)
+            ds.set_band_description(1, description)
+            ds.update_tags(frame=frame if crs is None else crs.to_string(), units="m")
+            levels = [f for f in (2, 4, 8, 16) if min(rows, cols) // f >= 8]
+            if levels:
+                ds.build_overviews(levels, Resampling.average)
+                ds.update_tags(ns="rio_overview", resampling="average")
 
 
 def hillshade(z: np.ndarray, resolution: float, *, azimuth_deg: float = 315.0, altitude_deg: float = 45.0) -> np.ndarray:

@@ -51,13 +51,35 @@ class Projection:
 
 
 class LocalGrid(Projection):
-    """A site's local frame: x, y (m) east and north of its UTM zone's grid from an origin, z up."""
+    """A site's local frame: x, y (m) east and north of a projected CRS's grid (its UTM zone by default) from an
+    origin, z up."""
 
-    def __init__(self, origin_lon: float, origin_lat: float) -> None:
-        super().__init__(utm_epsg(origin_lon, origin_lat))
+    def __init__(self, origin_lon: float, origin_lat: float, *, crs: str | int | None = None) -> None:
+        super().__init__(crs if crs is not None else utm_epsg(origin_lon, origin_lat))
+        if not self.crs.is_projected:
+            raise ValueError(f"{crs} is not a projected CRS")
         self.origin_lon, self.origin_lat = origin_lon, origin_lat
         e, n = self.to_map(origin_lon, origin_lat)
         self.origin = np.array([float(e), float(n)])
+
+    @classmethod
+    def at(cls, lon: float, lat: float, *, crs: str | int | None = None, rounded: bool = True) -> LocalGrid:
+        """The local grid whose origin is a position (rounded: the grid point to the whole metre nearest it)."""
+        from auvpost.io.errors import IngestError
+
+        try:
+            first = cls(lon, lat, crs=crs)
+        except Exception as err:  # pyproj's CRSError, or not projected
+            raise IngestError(f"cannot use the CRS {crs}: {str(err).splitlines()[0]}",
+                              hint="give a projected CRS, e.g. --crs EPSG:32631 (UTM 31N) or EPSG:25831 (ETRS89 / UTM 31N)") from None
+        if not rounded:
+            return first
+        origin_lon, origin_lat = first.to_geographic(np.round(first.origin[0]), np.round(first.origin[1]))
+        return cls(float(origin_lon), float(origin_lat), crs=crs)
+
+    @property
+    def epsg(self) -> int | None:
+        return self.crs.to_epsg()
 
     def as_dict(self) -> dict:
         return {"crs": self.crs.to_string(), "origin_lon": self.origin_lon, "origin_lat": self.origin_lat,

@@ -7,7 +7,6 @@ import struct
 import numpy as np
 
 from auvpost.io import custom
-from auvpost.io.bag import DiveLog
 from auvpost.io.decode import TF_TYPE
 from auvpost.io.msgs import typestore
 from auvpost.io.records import Role
@@ -87,8 +86,12 @@ def _angle_unit(span: tuple[float, float]) -> custom.AngleUnit:
     return custom.AngleUnit.DEG if extent > 2 * np.pi + 1e-6 else custom.AngleUnit.RAD
 
 
-def log_info(log: DiveLog) -> dict:
-    """Summary of an open log, as `auvpost info` prints it (one streaming pass over the raw messages)."""
+def log_info(log) -> dict:
+    """Summary of an open log (DiveLog or SurveyLog), as `auvpost info` prints it (one streaming pass)."""
+    from auvpost.io.hydro.survey import SurveyLog, survey_info
+
+    if isinstance(log, SurveyLog):
+        return survey_info(log)
     reader = log.reader
     topics = log.topics()
     stamped = {

@@ -69,7 +69,7 @@ class NavTrack:
         t = np.asarray(t, float)
         idx = np.clip(np.searchsorted(self.times, t, side="right"), 1, len(self.times) - 1)
         inside = (t >= self.times[0]) & (t <= self.times[-1])
-        at_sample = self.times[idx - 1] == t
+        at_sample = (self.times[idx - 1] == t) | (self.times[idx] == t)
         return inside & (at_sample | ((self.times[idx] - self.times[idx - 1]) <= self.max_gap))
 
     def interpolate(self, t: np.ndarray, *, policy: GapPolicy = GapPolicy.ERROR) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -9,8 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from auvpost.config import Config, as_dict
-from auvpost.io.bag import DiveLog
-from auvpost.io.dive import DiveInput
+from auvpost.io.dive import DiveInput, open_log
 from auvpost.io.exports import hillshade, write_geotiff, write_octomap_bt, write_ply_points, write_png_preview
 from auvpost.io.objects import load_objects
 from auvpost.io.records import Role
@@ -27,7 +26,7 @@ STEP = "map"
 PINGS_PER_BATCH = 32
 
 
-def build_voxel_map(log: DiveLog, config: Config) -> tuple[VoxelMap, SoundingGrid, RayStats, float, str]:
+def build_voxel_map(log, config: Config) -> tuple[VoxelMap, SoundingGrid, RayStats, float, str]:
     """Integrate every sonar beam of the log and grid its soundings; returns (map, soundings, ray statistics,
     navigation σ (m), world frame)."""
     mc = config.map
@@ -68,8 +67,9 @@ def run(dive: DiveInput, workspace: Workspace, config: Config, *, force: bool = 
 
     def build(out: Path) -> None:
         t0 = time.perf_counter()
-        with DiveLog(dive.log, options=config.ingest) as log:
+        with open_log(dive.log, config.ingest) as log:
             vm, soundings, stats, sigma, frame = build_voxel_map(log, config)
+            georef = log.georef
         t_integrate = time.perf_counter() - t0
         mc = config.map
         ijk, lo = vm.known_voxels()
@@ -85,6 +85,8 @@ def run(dive: DiveInput, workspace: Workspace, config: Config, *, force: bool = 
         write_ply_points(out / "occupied.ply", centers, {"probability": 1.0 / (1.0 + np.exp(-lo[occupied]))})
         write_octomap_bt(out / "map.bt", ijk, occupied, vm.resolution)
         geo = dict(x0=elevation.x0, y0=elevation.y0, resolution=elevation.resolution, frame=frame)
+        if georef is not None:
+            geo.update(crs=georef.crs, origin=tuple(georef.origin))
         write_geotiff(out / "elevation.tif", elevation.values, description="elevation (m, ENU z)", **geo)
         write_geotiff(out / "coverage.tif", coverage, description="0 no sounding, 1 sounded, 2 interpolated", **geo)
         write_geotiff(out / "information.tif", info.values, description="information I = B * G", **geo)
@@ -97,7 +99,8 @@ def run(dive: DiveInput, workspace: Workspace, config: Config, *, force: bool = 
         write_json(out / "detections.json", {"frame": frame, "detections": dets})
         seconds = time.perf_counter() - t0
         write_json(out / "summary.json", {
-            "frame": frame, "resolution": vm.resolution, "rays_integrated": int(vm.rays), "pings": stats.pings,
+            "frame": frame, "georef": georef.as_dict() if georef is not None else None,
+            "resolution": vm.resolution, "rays_integrated": int(vm.rays), "pings": stats.pings,
             "beams": stats.beams, "beams_hit": stats.hits, "beams_cleared": stats.cleared,
             "beams_invalid": stats.invalid, "beams_beyond_max_range": stats.beyond_max_range,
             "beams_without_navigation": stats.no_navigation, "voxels_occupied": int(occupied.sum()),

@@ -29,7 +29,8 @@ class MapConfig:
     elevation_threshold: float = 0.4  # τ: P above which a voxel is the planners' ground (Viswanathan 2017)
     fill_radius: float | None = None  # m: elevation holes filled within it; None = the soundings' spacing
     clear_beyond_max_range: bool = False  # a beam with no return within max range clears free space up to max range
-    max_range: float = 60.0  # m: returns beyond are not hits
+    max_range: float | None = None  # m: returns beyond are not hits; None: the sonar's own limit (the message's
+    #                                  range_max, else ingest.sonar_max_range; none for a survey file's soundings)
     nav_sigma: float | None = None  # m: σ of the information map's Gaussian; None = from the nav covariance
     nav_sigma_default: float = 0.3  # m: σ when the log has no covariance and none is given
     detection_k: float = 6.0  # a cell is "high information" above median + k · MAD-σ of the map

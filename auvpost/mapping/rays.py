@@ -98,9 +98,10 @@ def ping_rays(pings: list[SonarPing], poses: PoseSource, config: MapConfig, stat
         stats.first_t = min(stats.first_t, ping.t)
         stats.last_t = max(stats.last_t, ping.t)
         r = ping.ranges
+        limit = config.max_range if config.max_range is not None else ping.max_range
         nothing = np.isposinf(r)  # a profile with no return: the beam saw nothing out to its range
         with np.errstate(invalid="ignore"):
-            beyond = (ping.valid & (r > config.max_range)) | nothing
+            beyond = (ping.valid & (r > limit)) | nothing
         hit = ping.valid & ~beyond
         clear = beyond if config.clear_beyond_max_range else np.zeros_like(beyond)
         use = hit | clear
@@ -112,7 +113,7 @@ def ping_rays(pings: list[SonarPing], poses: PoseSource, config: MapConfig, stat
         t = ping.t + ping.time_offsets[use]
         rot, org, ok = poses.at(t)
         stats.no_navigation += int((~ok).sum())
-        dist = np.where(hit[use], r[use], min(config.max_range, ping.max_range))[ok]
+        dist = np.where(hit[use], r[use], min(limit, ping.max_range))[ok]
         d_world = np.einsum("nij,nj->ni", rot[ok], ping.directions[use][ok])
         origins.append(org[ok])
         ends.append(org[ok] + d_world * dist[:, None])

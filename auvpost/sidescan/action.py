@@ -12,6 +12,7 @@ from scipy import ndimage
 
 from auvpost.config import Config, as_dict
 from auvpost.io.errors import IngestError
+from auvpost.io.exports import write_geotiff
 from auvpost.io.geo import Projection, utm_epsg
 from auvpost.io.workspace import StepResult, Workspace, atomic_path, write_json
 from auvpost.io.xtf import XTF_SUFFIX, XtfFile
@@ -157,7 +158,8 @@ def run(source: Path, workspace: Workspace, config: Config, *, force: bool = Fal
             for c in line.contacts:
                 contacts.append(_contact_record(len(contacts) + 1, line, c, projection))
         contacts = merge_contacts(contacts, sc.merge)
-        _write_mosaic(out / "mosaic.tif", mosaic, projection.crs)
+        write_geotiff(out / "mosaic.tif", mosaic.values, x0=mosaic.x0, y0=mosaic.y0, resolution=mosaic.resolution,
+                      description="side-scan backscatter over the line's seabed level (normalised)", crs=projection.crs)
         write_json(out / "contacts.json", contacts)
         write_json(out / "summary.json", {
             "crs": projection.crs.to_string(), "lines": [_line_summary(line) for line in lines],
@@ -246,21 +248,3 @@ def _write_waterfall(path: Path, norm: np.ndarray) -> None:
     image = np.hstack([norm[:, 0, ::-1], norm[:, 1]])
     with atomic_path(path) as tmp:
         Image.fromarray(_to_8bit(image)).save(tmp, format="PNG")
-
-
-def _write_mosaic(path: Path, mosaic: Mosaic, crs) -> None:
-    """Float32 GeoTIFF (north up, NaN no data) in the CRS, with overviews: what QGIS and GDAL read as they are."""
-    import rasterio
-    from rasterio.enums import Resampling
-    from rasterio.transform import from_origin
-
-    values = mosaic.values[::-1]
-    top = mosaic.y0 + values.shape[0] * mosaic.resolution
-    with atomic_path(path) as tmp:
-        with rasterio.open(tmp, "w", driver="GTiff", height=values.shape[0], width=values.shape[1], count=1,
-                           dtype="float32", crs=crs.to_wkt(), nodata=float("nan"), tiled=True, compress="deflate",
-                           transform=from_origin(mosaic.x0, top, mosaic.resolution, mosaic.resolution)) as ds:
-            ds.write(values.astype(np.float32), 1)
-            ds.set_band_description(1, "side-scan backscatter over the line's seabed level (normalised)")
-            ds.build_overviews([2, 4, 8, 16], Resampling.average)
-            ds.update_tags(ns="rio_overview", resampling="average")

@@ -193,6 +193,7 @@ class SimConfig:
     scanning_sonar: ScanningSonarConfig = field(default_factory=ScanningSonarConfig)  # the tank scene's head
     imaging_sonar: ImagingSonarConfig = field(default_factory=ImagingSonarConfig)  # a forward-looking imager
     sidescan: SidescanSimConfig = field(default_factory=SidescanSimConfig)  # a side-scan on the survey legs
+    gsf: bool = False  # also write the MBES pings as the vehicle's sonar processor would: DIR/dive.gsf
     origin_lat: float = 58.97  # deg: where the scene's local grid (x east, y north of its UTM zone) has its origin
     origin_lon: float = 5.73
     camera: CameraConfig = field(default_factory=CameraConfig)

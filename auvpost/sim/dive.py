@@ -17,6 +17,9 @@ from auvpost.io import encode
 from auvpost.io.records import NavSample, SonarPing, Transform
 from auvpost.io.workspace import dumps
 from auvpost.io.geo import LocalGrid
+from auvpost.io.hydro.gsf import HEADING_STEP_DEG, POSITION_STEP_DEG, GsfWriter
+from auvpost.io.hydro.records import SwathPing
+from auvpost.io.nav import GapPolicy, NavTrack
 from auvpost.io.writer import LogWriter
 from auvpost.io.xtf import SidescanPing, XtfWriter
 from auvpost.progress import progress
@@ -32,7 +35,8 @@ from auvpost.sim.sensors import (MBES_MOUNT_QUAT, SOUND_SPEED, RayScene, StereoR
 WORLD = "map"
 BODY = "base_link"
 SIDESCAN_NAME = "sidescan.xtf"
-SIDESCAN_EPOCH = 1_767_225_600.0  # s: the payload's clock at the dive's t = 0 (2026-01-01 00:00 UTC)
+GSF_NAME = "dive.gsf"
+PAYLOAD_EPOCH = 1_767_225_600.0  # s: the payloads' own clock (UTC) at the dive's t = 0 (2026-01-01 00:00)
 # record time − header stamp per stream: transport and processing latency, as real logs show
 LATENCY = {"nav": 0.004, "dr": 0.004, "usbl": 0.8, "depth": 0.01, "imu": 0.002, "sonar": 0.06, "image": 0.03, "tf": 0.0,
            "fls": 0.05, "sss": 0.0}
@@ -69,6 +73,8 @@ def simulate(config: SimConfig, out: Path) -> Path:
             pos, quat, _ = truth_track(traj).interpolate(times)
         _write_truth(stage / "truth", scene, times, pos, quat, config)
         _write_objects(stage / "objects.yaml", scene, config)
+        # the navigation's datum, as a vehicle's configuration declares it: places the log's frame on the Earth
+        (stage / "auvpost.yaml").write_text(yaml.safe_dump({"ingest": {"origin": [config.origin_lon, config.origin_lat]}}))
         if out.exists():
             out.rmdir()
         stage.rename(out)
@@ -113,10 +119,13 @@ def _write_log(path: Path, scene: Scene, traj, nav, config: SimConfig) -> np.nda
     sonar_dirs = mbes_directions(angles)
     mount = _sonar_mount_quat(config.mbes.message)
     sss = SideScan(rays, config.sidescan, config.seed) if "sss" in streams else None
-    grid = LocalGrid(config.origin_lon, config.origin_lat) if sss else None
+    grid = LocalGrid(config.origin_lon, config.origin_lat) if sss or config.gsf else None
     cov_dr = np.zeros((6, 6))
     xtf = XtfWriter(path.parent / SIDESCAN_NAME, frequency_khz=config.sidescan.frequency_khz) if sss else nullcontext()
-    with LogWriter(path, config.format) as w, xtf as xw, progress("simulating dive", total=len(events)) as advance:
+    gsf = GsfWriter(path.parent / GSF_NAME) if config.gsf else nullcontext()
+    logged = NavTrack(nav.t, nav.position, nav.orientation, nav.covariance, max_gap=2.0) if config.gsf else None
+    with (LogWriter(path, config.format) as w, xtf as xw, gsf as gw,
+          progress("simulating dive", total=len(events)) as advance):
         for t_rec, _, stream, i in events:
             advance(1)
             if stream == "tf":
@@ -152,6 +161,8 @@ def _write_log(path: Path, scene: Scene, traj, nav, config: SimConfig) -> np.nda
                 ping = simulate_ping(rays, config.mbes, t, lambda ts: truth.interpolate(ts)[:2],
                                      np.random.default_rng([config.seed, 5, i]))
                 _write_ping(w, config, ping, angles, sonar_dirs, t_rec)
+                if gw is not None:
+                    gw.write(_swath(ping, logged, grid, config, quat_to_matrix(mount) @ sonar_dirs.T))
             elif stream == "sss":  # the payload's own log: its clock, the vehicle's fix, true heading, altitude
                 t = float(streams["sss"][i])
                 pos, quat, _ = truth.interpolate([t])
@@ -161,7 +172,7 @@ def _write_log(path: Path, scene: Scene, traj, nav, config: SimConfig) -> np.nda
                 heading = grid.true_heading(grid.origin[0] + pos[0, 0], grid.origin[1] + pos[0, 1],
                                             np.rad2deg(np.arctan2(r_wb[0, 0], r_wb[1, 0])))
                 altitude = float(pos[0, 2] - scene.seabed.height(pos[0, 0], pos[0, 1]))
-                xw.write(SidescanPing(i, SIDESCAN_EPOCH + t, float(lon), float(lat), float(heading), altitude,
+                xw.write(SidescanPing(i, PAYLOAD_EPOCH + t, float(lon), float(lat), float(heading), altitude,
                                       float(-pos[0, 2]), SOUND_SPEED, port.astype(np.float32),
                                       starboard.astype(np.float32), config.sidescan.range, config.sidescan.range))
             elif stream == "fls":
@@ -183,6 +194,31 @@ def _write_log(path: Path, scene: Scene, traj, nav, config: SimConfig) -> np.nda
                     w.write(f"/stereo/{side}/camera_info", "sensor_msgs/msg/CameraInfo", t_rec, encode.camera_info(w, t, cal))
     times = np.unique(np.concatenate([nav.t, streams["sonar"], streams.get("image", np.zeros(0))]))
     return times
+
+
+def _swath(ping, logged: NavTrack, grid: LocalGrid, config: SimConfig, body_dirs: np.ndarray) -> SwathPing:
+    """A ping as the vehicle's sonar processor logs it: every beam's sounding placed with the logged navigation at
+    its reception time, then stated relative to the transducer at the ping's time, on its true heading (GSF)."""
+    mount = np.asarray(config.mbes.mount_xyz, float)
+    valid = np.isfinite(ping.ranges) & ~ping.flagged
+    pos, quat, ok = logged.interpolate(ping.t + np.nan_to_num(ping.twtt), policy=GapPolicy.SKIP)
+    valid &= ok
+    r_wb = quat_to_matrix(np.where(ok[:, None], quat, [0, 0, 0, 1.0]))
+    ends = pos + r_wb @ mount + np.einsum("nij,jn->ni", r_wb, body_dirs) * np.nan_to_num(ping.ranges)[:, None]
+    p0, q0, _ = logged.interpolate([ping.t], policy=GapPolicy.SKIP)
+    r0 = quat_to_matrix(q0[0])
+    ref = p0[0] + r0 @ mount
+    # the ping's position and true heading as GSF stores them; the soundings relative to those
+    lon, lat = (np.round(np.asarray(v, float) / POSITION_STEP_DEG) * POSITION_STEP_DEG
+                for v in grid.to_geographic(grid.origin[0] + ref[0], grid.origin[1] + ref[1]))
+    e, n = grid.to_map(lon, lat)
+    true = np.round(grid.true_heading(e, n, np.rad2deg(np.arctan2(r0[0, 0], r0[1, 0]))) / HEADING_STEP_DEG) * HEADING_STEP_DEG
+    heading = np.deg2rad(float(grid.grid_heading(lon, lat, true)[0]))
+    forward, starboard = np.array([np.sin(heading), np.cos(heading)]), np.array([np.cos(heading), -np.sin(heading)])
+    offset = ends[:, :2] - [float(e) - grid.origin[0], float(n) - grid.origin[1]]
+    return SwathPing(t=PAYLOAD_EPOCH + ping.t, lon=float(lon), lat=float(lat), heading=float(true), ref_height=float(ref[2]),
+                     along=offset @ forward, across=offset @ starboard, depth=np.where(valid, -ends[:, 2], np.nan),
+                     valid=valid, intensity=ping.intensities, travel_time=ping.twtt, sonar="simulated MBES")
 
 
 def _write_ping(w: LogWriter, config: SimConfig, ping, angles: np.ndarray, sonar_dirs: np.ndarray, t_rec: float) -> None:

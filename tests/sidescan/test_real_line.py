@@ -4,18 +4,14 @@ mosaic in its UTM zone, the wreck as a contact; damaged files as one clear line.
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from tests.helpers import assert_clean_error, run_cli
+from tests.helpers import REALDATA, assert_clean_error, run_cli
 
-# the project's real files sit beside the checkout (../shared/realdata); a clone elsewhere on this machine finds
-# them at the workplace's own path
-_CANDIDATES = [Path(__file__).resolve().parents[2].parent / "shared", Path("/work/shared")]
-LINE = next((c for c in _CANDIDATES if c.exists()), _CANDIDATES[0]) / "realdata" / "xtf" / "scotsman-iver2.xtf"
-pytestmark = pytest.mark.skipif(not LINE.exists(), reason=f"the real-data folder is not at {', '.join(map(str, _CANDIDATES))}")
+LINE = REALDATA / "xtf" / "scotsman-iver2.xtf"
+pytestmark = pytest.mark.skipif(not LINE.exists(), reason=f"the real-data folder is not at {REALDATA}")
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,7 @@ import pytest
 from auvpost.geometry import quat_to_matrix
 from auvpost.io.geo import Projection
 from auvpost.io.xtf import XtfFile
-from auvpost.sim.dive import SIDESCAN_EPOCH
+from auvpost.sim.dive import PAYLOAD_EPOCH
 from tests.helpers import run_cli
 
 
@@ -35,7 +35,7 @@ def test_the_payloads_fixes_and_headings_are_the_true_track_on_the_earth(flat_su
     with XtfFile(dive / "sidescan.xtf") as xtf:
         pings = list(xtf.pings())
     assert len(pings) > 300 and xtf.geographic
-    t = np.array([p.t for p in pings]) - SIDESCAN_EPOCH
+    t = np.array([p.t for p in pings]) - PAYLOAD_EPOCH
     projection = Projection(geo["crs"])
     east, north = projection.to_map([p.x for p in pings], [p.y for p in pings])
     true_x = np.interp(t, rows[:, 0], rows[:, 1])
