@@ -24,6 +24,20 @@ from auvpost.progress import progress
 
 STEP = "map"
 PINGS_PER_BATCH = 32
+MAX_VOXELS_PER_RAY = 5000  # beyond, the map's memory would follow the water column, not the seabed
+TYPICAL_BEAM_WIDTH_DEG = 1.0  # an MBES beam: its footprint at the returns' range is the finest useful voxel
+
+
+def _check_ray_lengths(rays, resolution: float) -> None:
+    """A clear stop, before memory runs out, when the returns are far too deep for the voxel edge."""
+    lengths = np.linalg.norm(rays.ends - rays.origins, axis=1)
+    typical = float(np.median(lengths))
+    if typical / resolution > MAX_VOXELS_PER_RAY:
+        footprint = typical * np.tan(np.deg2rad(TYPICAL_BEAM_WIDTH_DEG))
+        raise MappingError(f"the sonar's returns are about {typical:.0f} m away: at {resolution:g} m voxels each beam "
+                           f"would cross {typical / resolution:.0f} of them",
+                           hint=f"give --resolution {max(footprint, typical / MAX_VOXELS_PER_RAY):.2g} or coarser "
+                                f"(a {TYPICAL_BEAM_WIDTH_DEG:g}° beam's footprint there)")
 
 
 def build_voxel_map(log, config: Config) -> tuple[VoxelMap, SoundingGrid, RayStats, float, str]:
@@ -42,6 +56,8 @@ def build_voxel_map(log, config: Config) -> tuple[VoxelMap, SoundingGrid, RaySta
     total = sum(t.count for t in log.topics() if t.name == sonar_topic)
     with progress("mapping pings", total=total) as advance:
         for pings, rays in dive_rays(log, mc, stats, poses, batch_size=PINGS_PER_BATCH):
+            if len(rays.hits) and vm.rays == 0:
+                _check_ray_lengths(rays, vm.resolution)
             if len(rays.hits):
                 vm.integrate(rays.origins, rays.ends, rays.hits, rays.scan_starts)
                 soundings.add(rays)

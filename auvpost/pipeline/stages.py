@@ -10,8 +10,7 @@ import numpy as np
 
 from auvpost.config import Config, as_dict
 from auvpost.geometry import yaw_of
-from auvpost.io.bag import DiveLog
-from auvpost.io.dive import DiveInput
+from auvpost.io.dive import DiveInput, open_log
 from auvpost.io.info import log_info
 from auvpost.io.nav import GapPolicy
 from auvpost.io.workspace import StepResult, Workspace, write_json, write_text
@@ -32,7 +31,7 @@ def run_ingest(dive: DiveInput, workspace: Workspace, config: Config, *, force: 
         inputs["truth"] = dive.truth / "trajectory.csv"
 
     def build(out: Path) -> None:
-        with DiveLog(dive.log, options=config.ingest) as log:
+        with open_log(dive.log, config.ingest) as log:
             write_json(out / "info.json", log_info(log))
             track = log.nav_track()
         _write_track(out / "navigation.csv", track.times, track.positions, track.orientations)

@@ -13,6 +13,7 @@ import tifffile
 from auvpost.io.hydro.survey import SurveyLog
 from auvpost.mapping.store import load_map
 from auvpost.mapping.voxels import logodds
+from tests.conftest import REPO
 from tests.helpers import REALDATA, assert_clean_error, run_cli
 
 pytestmark = pytest.mark.skipif(not REALDATA.exists(), reason=f"the real-data folder is not at {REALDATA}")
@@ -123,3 +124,17 @@ def test_damaged_and_foreign_files_give_one_line(tmp_path):
     gsf = tmp_path / "broken.gsf"
     gsf.write_bytes((REALDATA / "gsf" / "GSF3_08_test_file.gsf").read_bytes()[:30000])
     assert_clean_error(run_cli("info", gsf), "GSF")
+
+
+def test_deep_water_at_a_fine_voxel_stops_with_the_resolution_to_use(tmp_path):
+    result = run_cli("map", REALDATA / "gsf" / "GSF3_08_test_file.gsf", "--out", tmp_path)  # 4 km deep, 0.1 m voxels
+    assert_clean_error(result, "give --resolution 7")
+
+
+def test_the_survey_pipeline_runs_on_survey_files(tmp_path):
+    files = [REALDATA / "kmall" / "em2040p_25pings.kmall", REALDATA / "all" / "em710_9pings.all"]
+    result = run_cli("run", REPO / "pipelines" / "survey.yaml", *files, "--out", tmp_path, "--set", "map.resolution=0.5")
+    assert result.exit_code == 0, result.stderr
+    for f in files:
+        summary = json.loads((tmp_path / f.stem / "map" / "summary.json").read_text())
+        assert summary["pings"] == FILES[f"{f.parent.name}/{f.name}"][0] and summary["georef"]["crs"].startswith("EPSG:326")
