@@ -59,8 +59,9 @@ def assert_clean_error(result, needle: str) -> None:
 
 def write_survey_log(path: Path, *, fmt: LogFormat = LogFormat.MCAP, pings: int = 50, beams: int = 32,
                      nav_times: np.ndarray | None = None, ranges: np.ndarray | None = None, with_sonar: bool = True,
-                     seabed_z: float = -10.0) -> Path:
-    """A vehicle flying east at 1 m/s, 10 m above a flat seabed (z = seabed_z), pinging straight down."""
+                     seabed_z: float = -10.0, fixes=None) -> Path:
+    """A vehicle flying east at 1 m/s, 10 m above a flat seabed (z = seabed_z), pinging straight down; with fixes
+    (a LocalGrid), a GNSS fix of its true place at every other navigation sample, the first one without a fix."""
     nav_times = np.arange(0.0, pings / 5.0 + 1.0, 0.1) if nav_times is None else nav_times
     with LogWriter(path, fmt) as w:
         w.write("/tf_static", "tf2_msgs/msg/TFMessage", 0.0, encode.tf_message(
@@ -74,6 +75,9 @@ def write_survey_log(path: Path, *, fmt: LogFormat = LogFormat.MCAP, pings: int 
                 stamp = float(nav_times[i])
                 s = NavSample(stamp, np.array([stamp, 0.0, 0.0]), matrix_to_quat(np.eye(3)), np.eye(6) * 0.04, "map")
                 w.write("/nav/odometry", "nav_msgs/msg/Odometry", t, encode.navigation(w, s, "nav_msgs/msg/Odometry"))
+                if fixes is not None and i % 2 == 0:
+                    lon, lat = fixes.to_geographic(fixes.origin[0] + stamp, fixes.origin[1])
+                    w.write("/gps/fix", "sensor_msgs/msg/NavSatFix", t, encode.nav_sat_fix(w, stamp, "gps", float(lon), float(lat), 0.0, fix=i > 0))
             else:
                 ang = np.linspace(-0.8, 0.8, beams)
                 r = -seabed_z / np.cos(ang) if ranges is None else ranges[i]

@@ -18,7 +18,7 @@ from rosbags.image import ImageError
 from auvpost.io import custom, decode
 from auvpost.io.errors import IngestError
 from auvpost.io.msgs import typestore
-from auvpost.io.nav import NavTrack
+from auvpost.io.nav import GapPolicy, NavTrack
 from auvpost.io.records import CameraCalibration, NavSample, Role, SonarPing, StereoFrame, TopicInfo
 from auvpost.io.tf import TfTree
 
@@ -154,7 +154,7 @@ class DiveLog:
         self.path = find_log(Path(path))
         self.options = options or ReadOptions()
         self._reader: AnyReader | None = None
-        self.georef = declared_grid(self.options)  # where the log's world frame lies on the Earth, where declared
+        self._georef: object = False  # not looked up yet
 
     def __enter__(self) -> DiveLog:
         try:
@@ -310,6 +310,39 @@ class DiveLog:
                     ping = decode.sonar(msg, mtype, convention=opts.sonar_convention, max_range=opts.sonar_max_range,
                                         detector=opts.returns, cloud=opts.clouds.get(topic, decode.CloudReading.AUTO))
             yield ping
+
+    @property
+    def georef(self):
+        """Where the log's world frame lies on the Earth (a LocalGrid), or None: the declared ingest.origin, else
+        from the GNSS fixes (NavSatFix, at the surface) against the navigation at their times — the origin is the
+        median of projected fix minus navigation position."""
+        if self._georef is False:
+            self._georef = declared_grid(self.options) or self._grid_from_fixes()
+        return self._georef
+
+    def _grid_from_fixes(self):
+        from auvpost.io.geo import LocalGrid
+
+        fix_topics = self.topics_with(Role.POSITION_FIX)
+        if not fix_topics or self.topic_for(Role.NAVIGATION, required=False) is None:
+            return None
+        fixes = []
+        for topic, _, ts, msg in self.messages(fix_topics[:1]):
+            with _malformed(topic, ts):
+                fix = decode.position_fix(msg)
+            if fix is not None:
+                fixes.append(fix)
+        if not fixes:
+            return None
+        t, lon, lat = np.array(fixes).T
+        pos, _, ok = self.nav_track().interpolate(t, policy=GapPolicy.SKIP)
+        if not ok.any():
+            return None
+        grid = LocalGrid.at(float(lon[ok][0]), float(lat[ok][0]), crs=self.options.crs, rounded=False)
+        e, n = grid.to_map(lon[ok], lat[ok])
+        origin = np.median(np.column_stack([e, n]) - pos[ok, :2], axis=0)
+        origin_lon, origin_lat = grid.to_geographic(origin[0], origin[1])
+        return LocalGrid.at(float(origin_lon), float(origin_lat), crs=self.options.crs, rounded=False)
 
     def tf_tree(self) -> TfTree:
         tree = TfTree()

@@ -128,6 +128,13 @@ def _pose_arrays(pose: object) -> tuple[np.ndarray, np.ndarray]:
     return np.array([p.x, p.y, p.z], float), np.array([q.x, q.y, q.z, q.w], float)
 
 
+def position_fix(msg: object) -> tuple[float, float, float] | None:
+    """(t, lon, lat) of a NavSatFix with a fix (status ≥ 0 and finite), else None."""
+    if msg.status.status < 0 or not (np.isfinite(msg.latitude) and np.isfinite(msg.longitude)):
+        return None
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, float(msg.longitude), float(msg.latitude)
+
+
 def navigation(msg: object, msgtype: str) -> NavSample:
     """Odometry / PoseWithCovarianceStamped / PoseStamped → NavSample in ENU (from NED when the frame is *_ned).
 

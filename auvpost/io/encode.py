@@ -190,3 +190,11 @@ def imu(w: LogWriter, t: float, frame_id: str, orientation: np.ndarray, angular_
 
 def fluid_pressure(w: LogWriter, t: float, frame_id: str, pascal: float, variance: float) -> object:
     return w.msg("sensor_msgs/msg/FluidPressure", header=w.header(t, frame_id), fluid_pressure=float(pascal), variance=float(variance))
+
+
+def nav_sat_fix(w: LogWriter, t: float, frame_id: str, lon: float, lat: float, altitude: float, *, fix: bool = True) -> object:
+    """A GNSS fix (sensor_msgs/NavSatFix): status 0 (a fix) or −1 (none), GPS service."""
+    status = w.msg("sensor_msgs/msg/NavSatStatus", status=0 if fix else -1, service=1)
+    return w.msg("sensor_msgs/msg/NavSatFix", header=w.header(t, frame_id), status=status, latitude=float(lat),
+                 longitude=float(lon), altitude=float(altitude), position_covariance=np.zeros(9),
+                 position_covariance_type=0)

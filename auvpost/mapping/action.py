@@ -112,6 +112,12 @@ def run(dive: DiveInput, workspace: Workspace, config: Config, *, force: bool = 
                           shade=hillshade(elevation.values, elevation.resolution))
         write_png_preview(out / "information.png", info.values, boxes=boxes, labels=names)
         dets = [d.as_dict() for d in detections]
+        if georef is not None:  # each detection also in the projected CRS and in WGS 84
+            for d in dets:
+                e, n = georef.origin[0] + d["centroid"][0], georef.origin[1] + d["centroid"][1]
+                lon, lat = georef.to_geographic(e, n)
+                d["centroid_projected"] = [round(float(e), 3), round(float(n), 3)]
+                d["centroid_lonlat"] = [round(float(lon), 8), round(float(lat), 8)]
         write_json(out / "detections.json", {"frame": frame, "detections": dets})
         seconds = time.perf_counter() - t0
         write_json(out / "summary.json", {

@@ -19,7 +19,7 @@ from auvpost.planning.check import CheckReport, check_mission
 from auvpost.planning.config import PlanConfig
 from auvpost.planning.coverage import OccupiedVoxels, audit_object, dive_cameras
 from auvpost.planning.dubins import route
-from auvpost.planning.environment import Environment, workspace_information, workspace_map
+from auvpost.planning.environment import Environment, workspace_georef, workspace_information, workspace_map
 from auvpost.planning.errors import PlanningError
 from auvpost.planning.mission import Action, Mission, MissionElement, Motion, load_mission, write_mission
 from auvpost.planning.photo import plan_photo
@@ -49,8 +49,9 @@ def object_region(ws: Workspace, object_id: str) -> dict:
                         hint="give one of them to --object, or map with --objects objects.yaml")
 
 
-def _publish(out: Path, mission: Mission, env: Environment, config: PlanConfig, stats: dict) -> CheckReport:
+def _publish(ws: Workspace, out: Path, mission: Mission, env: Environment, config: PlanConfig, stats: dict) -> CheckReport:
     report = check_mission(mission, env, config)
+    mission.georef = workspace_georef(ws)
     write_mission(out, mission)
     write_json(out / "summary.json", {**stats, "kind": mission.kind, "length_m": round(mission.length, 2),
                                       "duration_s": round(mission.length / mission.speed, 1),
@@ -84,7 +85,7 @@ def run_survey(ws: Workspace, config: Config, *, polygon: Polygon, forbidden: li
         mission = plan_survey(polygon, config=pc, z=z, start=start, finish=finish, forbidden=forbidden, frame=env.frame)
         tracks = [e for e in mission.elements if e.motion is Motion.TRACK]
         width = swath_width(pc)
-        _publish(out, mission, env, pc, {
+        _publish(ws, out, mission, env, pc, {
             "tracks": len(tracks), "turns": max(len(tracks) - 1, 0), "swath_m": round(width, 3),
             "track_spacing_m": round(width * (1 - pc.survey.overlap), 3), "depth_m": round(-z, 3),
             "expected_coverage": round(survey_coverage(mission, polygon, forbidden, width), 4),
@@ -112,7 +113,7 @@ def run_photo(ws: Workspace, config: Config, *, object_id: str, gap: str | None 
         info = workspace_information(ws)
         mission, stats = plan_photo(env, info, bbox_min=bbox_min, bbox_max=bbox_max, config=config.plan,
                                     object_id=object_id, frame=env.frame)
-        _publish(out, mission, env, config.plan, {**stats, "object": object_id, "gap": gap})
+        _publish(ws, out, mission, env, config.plan, {**stats, "object": object_id, "gap": gap})
 
     name = f"plan/photo_{object_id}" + (f"_{gap}" if gap else "")
     return ws.run_step(name, inputs=inputs, config=_cfg(config, object=object_id, gap=gap), build=build, force=force)
@@ -153,7 +154,7 @@ def run_scan(ws: Workspace, config: Config, *, object_id: str, gap: str | None =
         nbv, start = scan_setup(vm, [region], pc)
         views, legs, history = nbv.run(start, 0.0, predicted_observer(nbv))
         mission = scan_mission(views, legs, object_id, pc, env.frame)
-        _publish(out, mission, env, pc, {"object": object_id, "gap": gap, "views": len(views),
+        _publish(ws, out, mission, env, pc, {"object": object_id, "gap": gap, "views": len(views),
                                          "frontier_per_view": [h.frontier for h in history[1:]],
                                          "path_length_per_view_m": [round(h.path_length_m, 2) for h in history[1:]]})
 
@@ -188,7 +189,7 @@ def run_tour(ws: Workspace, config: Config, *, objects: Path, start: np.ndarray,
                                            cp_set=v.cp_set, fallback_cp_sets=list(v.fallback), targets=list(v.targets)))
             here = (goal, heading)
         mission = Mission("tour", env.frame, elements, pc.vehicle.speed)
-        _publish(out, mission, env, pc, {**tour_stats(visits, order, start, finish), "exact": exact,
+        _publish(ws, out, mission, env, pc, {**tour_stats(visits, order, start, finish), "exact": exact,
                                          "order": [f"{visits[k].object}/{visits[k].cp_set}" for k in order]})
 
     cfg = _cfg(config, start=list(map(float, start)), finish=None if finish is None else list(map(float, finish)))

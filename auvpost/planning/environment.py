@@ -37,6 +37,15 @@ def workspace_map_config(workspace: Workspace) -> MapConfig:
         raise PlanningError(f"map configuration {path} is invalid: {err}", hint="rebuild the map with `auvpost map --force`") from None
 
 
+def workspace_georef(workspace: Workspace):
+    """Where the workspace's map lies on the Earth (a LocalGrid, from WS/map/summary.json), None if not placed."""
+    from auvpost.io.geo import LocalGrid
+
+    path = workspace.step_dir("map") / "summary.json"
+    georef = json.loads(path.read_text()).get("georef") if path.exists() else None
+    return None if georef is None else LocalGrid(georef["origin_lon"], georef["origin_lat"], crs=georef["crs"])
+
+
 def workspace_map(workspace: Workspace) -> tuple[VoxelMap, str]:
     """(voxel map, frame) of a workspace's map step, or a PlanningError saying how to make one."""
     path = workspace.step_dir("map") / "voxels.npz"

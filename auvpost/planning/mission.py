@@ -68,6 +68,14 @@ class Mission:
     frame: str
     elements: list[MissionElement]
     speed: float  # m/s, for the duration
+    georef: object = None  # the frame's place on the Earth (io.geo.LocalGrid), where the map was placed
+
+    def _projected(self, path: np.ndarray) -> np.ndarray:
+        return np.column_stack([path[:, :2] + self.georef.origin, path[:, 2]])
+
+    def _lonlat(self, path: np.ndarray) -> np.ndarray:
+        lon, lat = self.georef.to_geographic(path[:, 0] + self.georef.origin[0], path[:, 1] + self.georef.origin[1])
+        return np.column_stack([lon, lat, path[:, 2]])
 
     def path(self) -> np.ndarray:
         """The whole planned motion, elements joined."""
@@ -79,17 +87,31 @@ class Mission:
         return float(sum(e.length for e in self.elements))
 
     def as_dict(self) -> dict:
-        return {"format": FORMAT, "kind": self.kind, "frame": self.frame, "speed": self.speed,
-                "length_m": round(self.length, 2), "duration_s": round(self.length / self.speed, 1),
-                "elements": [e.as_dict(i) for i, e in enumerate(self.elements)]}
+        """The mission file: paths in the local frame and, where it is placed, in its projected CRS (easting,
+        northing, z) and geographic (lon, lat in WGS 84, z)."""
+        out = {"format": FORMAT, "kind": self.kind, "frame": self.frame, "speed": self.speed,
+               "length_m": round(self.length, 2), "duration_s": round(self.length / self.speed, 1)}
+        elements = [e.as_dict(i) for i, e in enumerate(self.elements)]
+        if self.georef is not None:
+            out["georef"] = self.georef.as_dict()
+            for element, e in zip(elements, self.elements):
+                element["path_projected"] = np.round(self._projected(e.path), 3).tolist()
+                element["path_lonlat"] = [[round(float(a), 8), round(float(b), 8), round(float(c), 3)]
+                                          for a, b, c in self._lonlat(e.path)]
+        out["elements"] = elements
+        return out
 
     def geojson(self) -> dict:
-        """One LineString feature per element, coordinates [x, y, z] in the local frame (named in `crs`)."""
+        """One LineString feature per element: RFC 7946 (lon, lat in WGS 84, z) where the frame is placed on the
+        Earth, else [x, y, z] in the local frame (named in a `crs` member, which RFC 7946 has not)."""
         feats = []
         for i, e in enumerate(self.elements):
             props = {k: v for k, v in e.as_dict(i).items() if k != "path"}
-            feats.append({"type": "Feature", "properties": props,
-                          "geometry": {"type": "LineString", "coordinates": np.round(e.path, 3).tolist()}})
+            coords = (np.round(e.path, 3).tolist() if self.georef is None else
+                      [[round(float(a), 8), round(float(b), 8), round(float(c), 3)] for a, b, c in self._lonlat(e.path)])
+            feats.append({"type": "Feature", "properties": props, "geometry": {"type": "LineString", "coordinates": coords}})
+        if self.georef is not None:
+            return {"type": "FeatureCollection", "features": feats}
         return {"type": "FeatureCollection", "crs": {"type": "name", "properties": {"name": f"local ENU frame '{self.frame}'"}},
                 "features": feats}
 

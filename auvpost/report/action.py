@@ -122,6 +122,11 @@ def dive_section(ws: Workspace, cfg: ReportConfig) -> dict:
     if summary:
         keys = ("resolution", "rays_integrated", "voxels_occupied", "voxels_free", "nav_sigma_m", "seconds", "peak_memory_mb")
         section["map"] = {k: summary[k] for k in keys}
+        georef = summary.get("georef")
+        if georef:  # the frame's place on the Earth: projected and geographic
+            section["map"] |= {"crs": georef["crs"],
+                               "origin (easting, northing m)": f"{georef['origin_easting']:.2f}, {georef['origin_northing']:.2f}",
+                               "origin (lon, lat °, WGS 84)": f"{georef['origin_lon']:.7f}, {georef['origin_lat']:.7f}"}
         section["detections"] = detections
         g = summary["elevation_grid"]
         rows, cols = g["shape"]

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 import yaml
 
@@ -40,7 +41,15 @@ def test_survey_with_a_forbidden_zone_passes_the_check(mapped, scene):
     check = run_cli("plan", "check", mission, ws, "--forbidden", f"{x0},{y0} {x1},{y0} {x1},{y1} {x0},{y1}")
     assert check.exit_code == 1 and "forbidden_zone" in check.stdout
     geo = json.loads((ws / "plan" / "survey" / "tracks.geojson").read_text())
-    assert len(geo["features"]) == len(yaml.safe_load(mission.read_text())["elements"])
+    plan = yaml.safe_load(mission.read_text())
+    assert len(geo["features"]) == len(plan["elements"])
+    # the dive declares its datum: RFC 7946 GeoJSON (lon, lat in WGS 84), the mission in both CRSs
+    truth = json.loads((mapped[scene][0] / "truth" / "georef.json").read_text())
+    lon, lat = np.array(geo["features"][0]["geometry"]["coordinates"])[:, :2].T
+    assert "crs" not in geo and np.abs(lon - truth["origin_lon"]).max() < 0.01 and np.abs(lat - truth["origin_lat"]).max() < 0.01
+    first = plan["elements"][0]
+    local = np.array(first["path_projected"])[:, :2] - [truth["origin_easting"], truth["origin_northing"]]
+    assert plan["georef"]["crs"] == truth["crs"] and np.allclose(local, np.array(first["path"])[:, :2], atol=2e-3)
 
 
 @pytest.mark.parametrize("scene", ["manifold", "flat"])
