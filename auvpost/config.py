@@ -21,6 +21,7 @@ from auvpost.planning.config import PlanConfig
 from auvpost.referencing.config import ReferenceConfig
 from auvpost.report.config import ReportConfig
 from auvpost.sidescan.config import SidescanConfig
+from auvpost.surface.config import ModelConfig
 from auvpost.sim.config import SimConfig
 
 DIVE_CONFIG_NAME = "auvpost.yaml"
@@ -37,6 +38,7 @@ class Config:
     reconstruct: ReconstructConfig = field(default_factory=ReconstructConfig)  # photogrammetry
     report: ReportConfig = field(default_factory=ReportConfig)  # the HTML report
     sidescan: SidescanConfig = field(default_factory=SidescanConfig)  # waterfalls, mosaic, contacts
+    model: ModelConfig = field(default_factory=ModelConfig)  # meshes from range returns
     sim: SimConfig = field(default_factory=SimConfig)  # the dive simulator
 
 

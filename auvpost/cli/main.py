@@ -243,6 +243,36 @@ def map_(
 
 @app.command()
 @guarded
+def model(
+    dive: Annotated[Path, typer.Argument(metavar="INPUT", help="A dive folder, a log, or an echosounder's .kmall / .all / .gsf.")],
+    out: Annotated[Path, typer.Option("--out", help="The workspace folder.")],
+    object_id: Annotated[Optional[str], typer.Option("--object", help="Model this object (objects.yaml id or map detection) and crop to it.")] = None,
+    objects: Annotated[Optional[Path], typer.Option(help="objects.yaml with the object (default: the dive's).")] = None,
+    resolution: Annotated[Optional[float], typer.Option(help="The map's voxel edge, m: the returns are thinned to half of it.")] = None,
+    force: ForceOpt = False,
+    nav_topic: TopicOpt = None, sonar_topic: TopicOpt = None,
+    config: ConfigOpt = None,
+) -> None:
+    """A 3D model of what the range sensor saw: returns placed at their own times, filtered, meshed (screened
+    Poisson, trimmed to the returns), coloured by height; scored against the truth of a simulated dive."""
+    from auvpost.config import load_config
+    from auvpost.io.dive import DiveInput
+    from auvpost.io.workspace import Workspace
+    from auvpost.surface.action import run
+
+    overrides = _read_overrides(nav_topic, sonar_topic, None, None)
+    if resolution is not None:
+        overrides["map"] = {"resolution": resolution}
+    if object_id:
+        overrides["model"] = {"object": object_id}
+    source = DiveInput.resolve(dive, objects=objects)
+    cfg = load_config(dive_dir=source.folder, config_file=config, overrides=overrides)
+    result = run(source, Workspace(out), cfg, force=force)
+    typer.echo(f"{result.directory} ({_outcome(result)})")
+
+
+@app.command()
+@guarded
 def sidescan(
     source: Annotated[Path, typer.Argument(metavar="INPUT", help="A side-scan line (.xtf) or a folder of lines.")],
     out: Annotated[Path, typer.Option("--out", help="The workspace folder.")],

@@ -179,3 +179,17 @@ def write_octomap_bt(path: Path, voxel_ijk: np.ndarray, occupied: np.ndarray, re
     header = f"# Octomap OcTree binary file\nid OcTree\nsize {size}\nres {resolution}\ndata\n"
     with atomic_path(path) as tmp:
         tmp.write_bytes(header.encode() + data)
+
+
+def write_coloured_mesh(folder: Path, vertices: np.ndarray, faces: np.ndarray, colours: np.ndarray) -> None:
+    """model.glb, model.obj (vertex colours after each v, as MeshLab and CloudCompare read them) and model.ply,
+    each written atomically."""
+    import trimesh
+
+    mesh = trimesh.Trimesh(vertices, faces, vertex_colors=colours, process=False)
+    with atomic_path(folder / "model.glb") as tmp:
+        tmp.write_bytes(trimesh.exchange.gltf.export_glb(trimesh.Scene(mesh)))
+    with atomic_path(folder / "model.obj") as tmp:
+        tmp.write_text(trimesh.exchange.obj.export_obj(mesh, include_color=True, include_texture=False))
+    with atomic_path(folder / "model.ply") as tmp:
+        tmp.write_bytes(trimesh.exchange.ply.export_ply(mesh))

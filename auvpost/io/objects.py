@@ -110,3 +110,28 @@ def load_objects(path: Path) -> list[ObjectModel]:
             cp_sets=cp_sets, targets=targets, mesh=item.get("mesh"),
         ))
     return models
+
+
+DETECTED = "detected"  # every object the map found
+
+
+def object_box(object_id: str, *, objects: Path | None, detections: Path) -> tuple[np.ndarray, np.ndarray]:
+    """An object's box (world): its map detection (WS/map/detections.json) when there is one, else its objects.yaml
+    CPs and origin; for DETECTED, the box around every detection of the map."""
+    import json
+
+    found = json.loads(detections.read_text())["detections"] if detections.exists() else []
+    if object_id == DETECTED:
+        if not found:
+            raise IngestError(f"`object: {DETECTED}` needs the map's detections, and {detections} has none",
+                              hint="run the map step first, or name the object")
+        return np.min([d["bbox_min"] for d in found], axis=0), np.max([d["bbox_max"] for d in found], axis=0)
+    for d in found:
+        if object_id in (d["matched_object"], d["id"]):
+            return np.array(d["bbox_min"]), np.array(d["bbox_max"])
+    for obj in load_objects(objects) if objects is not None else []:
+        if obj.id == object_id:
+            pts = obj.to_world(np.array([p for s in obj.cp_sets.values() for p in s.values()]))
+            return np.minimum(pts.min(0), obj.position), np.maximum(pts.max(0), obj.position)
+    raise IngestError(f"object '{object_id}' is neither in {detections} nor in the object file",
+                      hint="map the dive first or give --objects objects.yaml")

@@ -55,3 +55,13 @@ def load_true_objects(path: Path) -> list[dict]:
     except (ValueError, KeyError, TypeError) as err:
         raise IngestError(f"true objects {path} are malformed: {err}", hint=_HINT) from None
     return objects
+
+
+def true_objects_box(truth: Path, margin: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """The box around the true objects (truth/objects.json), grown by margin: a model of the objects is measured
+    there, the seabed around them included; None without them."""
+    path = Path(truth) / "objects.json"
+    objs = load_true_objects(path) if path.exists() else []
+    if not objs:
+        return None
+    return (np.min([o["bbox_min"] for o in objs], axis=0) - margin, np.max([o["bbox_max"] for o in objs], axis=0) + margin)

@@ -12,10 +12,9 @@ from auvpost.config import Config, as_dict
 from auvpost.io.dive import DiveInput, open_log
 from auvpost.io.exports import hillshade, write_geotiff, write_octomap_bt, write_ply_points, write_png_preview
 from auvpost.io.objects import load_objects
-from auvpost.io.records import Role
 from auvpost.io.workspace import StepResult, Workspace, write_json
 from auvpost.mapping.errors import MappingError
-from auvpost.mapping.rays import RayStats, dive_rays, sonar_poses
+from auvpost.mapping.rays import RayStats, dive_rays, log_poses, sonar_pings
 from auvpost.mapping.store import save_map
 from auvpost.mapping.terrain import (COVERAGE_INTERPOLATED, COVERAGE_SOUNDED, SoundingGrid, detect_objects,
                                      gridded_elevation, information_map, match_detections)
@@ -47,14 +46,9 @@ def build_voxel_map(log, config: Config) -> tuple[VoxelMap, SoundingGrid, RaySta
     vm = VoxelMap(mc.resolution, SensorModel.from_probabilities(mc.p_hit, mc.p_miss, mc.clamp_min, mc.clamp_max))
     soundings = SoundingGrid(mc.resolution)
     stats = RayStats()
-    navigated = mc.static_pose is None and log.topic_for(Role.NAVIGATION, required=False) is not None
-    track = log.nav_track() if navigated else None
-    poses, frame = sonar_poses(log, mc, track=track, body_frame=log.options.body_frame)
-    if frame.endswith("_ned"):
-        frame = frame[:-4] + "_enu"
-    sonar_topic = log.options.topics.sonar or log.topic_for(Role.SONAR)
-    total = sum(t.count for t in log.topics() if t.name == sonar_topic)
-    with progress("mapping pings", total=total) as advance:
+    poses, frame = log_poses(log, mc)
+    track = poses.track
+    with progress("mapping pings", total=sonar_pings(log)) as advance:
         for pings, rays in dive_rays(log, mc, stats, poses, batch_size=PINGS_PER_BATCH):
             if len(rays.hits) and vm.rays == 0:
                 _check_ray_lengths(rays, vm.resolution)

@@ -9,7 +9,7 @@ import numpy as np
 
 from auvpost.geometry import quat_to_matrix, transform_matrix
 from auvpost.io.nav import GapPolicy, NavTrack
-from auvpost.io.records import SonarPing
+from auvpost.io.records import Role, SonarPing
 from auvpost.mapping.config import Aperture, MapConfig
 from auvpost.mapping.errors import MappingError
 
@@ -146,6 +146,20 @@ def sonar_poses(log, config: MapConfig, *, track: NavTrack | None, body_frame: s
                            hint="name the navigation with --nav-topic, give the fixed pose with --static-pose, "
                                 "or log the sonar's mount on /tf_static")
     return PoseSource(fixed=world_from_sensor), root
+
+
+def log_poses(log, config: MapConfig) -> tuple[PoseSource, str]:
+    """sonar_poses of an open log: with its navigation track where it has one (and no fixed pose is configured);
+    a world frame named *_ned is reported as its ENU twin (the records are ENU)."""
+    navigated = config.static_pose is None and log.topic_for(Role.NAVIGATION, required=False) is not None
+    poses, frame = sonar_poses(log, config, track=log.nav_track() if navigated else None, body_frame=log.options.body_frame)
+    return poses, frame[:-4] + "_enu" if frame.endswith("_ned") else frame
+
+
+def sonar_pings(log) -> int:
+    """The pings of the log's sonar topic (for a progress bar)."""
+    topic = log.options.topics.sonar or log.topic_for(Role.SONAR)
+    return sum(t.count for t in log.topics() if t.name == topic)
 
 
 def dive_rays(log, config: MapConfig, stats: RayStats, poses: PoseSource, *,

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import shutil
 import time
 from pathlib import Path
@@ -15,43 +14,22 @@ from auvpost.geometry import matrix_to_quat
 from auvpost.io.bag import DiveLog, find_log
 from auvpost.io.dive import DiveInput
 from auvpost.io.errors import IngestError
-from auvpost.io.objects import load_objects
+from auvpost.io.objects import object_box
 from auvpost.io.workspace import StepResult, Workspace, write_json, write_text
+from auvpost import meshes
 from auvpost.photogrammetry import metrics
-from auvpost.photogrammetry.dense import clean, fuse_stereo, mesh_from_points
+from auvpost.photogrammetry.dense import fuse_stereo, mesh_from_points
 from auvpost.photogrammetry.errors import ReconstructionError
 from auvpost.photogrammetry.images import ImageSet, from_dive, from_folder
 from auvpost.photogrammetry.sfm import calibration_of_camera, run_sfm, similarity
 from auvpost.photogrammetry.texture import bake, export
 from auvpost.io.nav import camera_poses
-from auvpost.io.truth import load_trajectory, load_true_objects
+from auvpost.io.truth import load_trajectory, true_objects_box
 
 STEP = "reconstruct"
 EVAL_MARGIN = 0.5  # m around the true objects' boxes: the region the accuracy is measured in
 
 
-DETECTED = "detected"  # the `object` that means every object the map found
-
-
-def _region(object_id: str, objects: Path | None, ws: Workspace) -> tuple[np.ndarray, np.ndarray]:
-    """An object's box (world): its map detection when the workspace has one, else its objects.yaml mesh or CPs;
-    for DETECTED, the box around every detection of the map."""
-    det_path = ws.step_dir("map") / "detections.json"
-    detections = json.loads(det_path.read_text())["detections"] if det_path.exists() else []
-    if object_id == DETECTED:
-        if not detections:
-            raise ReconstructionError(f"`object: {DETECTED}` needs the map's detections, and {det_path} has none",
-                                      hint="run the map step first, or name the object")
-        return (np.min([d["bbox_min"] for d in detections], axis=0), np.max([d["bbox_max"] for d in detections], axis=0))
-    for d in detections:
-        if object_id in (d["matched_object"], d["id"]):
-            return np.array(d["bbox_min"]), np.array(d["bbox_max"])
-    for obj in load_objects(objects) if objects is not None else []:
-        if obj.id == object_id:
-            pts = obj.to_world(np.array([p for s in obj.cp_sets.values() for p in s.values()]))
-            return np.minimum(pts.min(0), obj.position), np.maximum(pts.max(0), obj.position)
-    raise ReconstructionError(f"object '{object_id}' is neither in {det_path} nor in the object file",
-                              hint="map the dive first or give --objects objects.yaml")
 
 
 def _is_log(path: Path) -> bool:
@@ -80,7 +58,7 @@ def run(source: Path, ws: Workspace, config: Config, *, objects: Path | None = N
     def build(out: Path) -> None:
         t_start = time.perf_counter()
         work = out / "work"
-        region = _region(rc.object, objects, ws) if rc.object else None
+        region = object_box(rc.object, objects=objects, detections=ws.step_dir("map") / "detections.json") if rc.object else None
         if dive is not None:
             with DiveLog(dive.log, options=config.ingest) as log:
                 images = from_dive(log, work / "images", rc, region=region)
@@ -97,7 +75,7 @@ def run(source: Path, ws: Workspace, config: Config, *, objects: Path | None = N
             raw = fuse_stereo(images, sparse, rc)
         else:
             raw = mesh_from_points(sparse)
-        mesh = clean(raw, rc.target_triangles, box)
+        mesh = meshes.clean(raw, rc.target_triangles, box)
         t_dense = time.perf_counter() - t0
         if len(mesh.triangles) == 0:
             raise ReconstructionError("the dense reconstruction is empty", hint="check max_depth and the image overlap")
@@ -126,20 +104,6 @@ def run(source: Path, ws: Workspace, config: Config, *, objects: Path | None = N
 
     cfg = {"ingest": as_dict(config.ingest), "reconstruct": as_dict(rc)}
     return ws.run_step(STEP, inputs=inputs, config=cfg, build=build, force=force)
-
-
-def _truth_objects_box(truth: Path, margin: float) -> tuple[np.ndarray, np.ndarray] | None:
-    """The box around the true objects (truth/objects.json), grown by margin: the model of the object is measured
-    there, the seabed around it included."""
-    path = truth / "objects.json"
-    if not path.exists():
-        return None
-    objs = load_true_objects(path)
-    if not objs:
-        return None
-    lo = np.min([o["bbox_min"] for o in objs], axis=0) - margin
-    hi = np.max([o["bbox_max"] for o in objs], axis=0) + margin
-    return lo, hi
 
 
 def _write_cameras(path: Path, images: ImageSet, sparse) -> None:
@@ -185,14 +149,14 @@ def _scale_and_accuracy(images: ImageSet, sparse, mesh, truth: Path | None, box,
     poses = [align @ sparse.world_from_left[n] for n in names]
     poses = [np.block([[p[:3, :3] / s, p[:3, 3:4]], [np.zeros((1, 3)), np.ones((1, 1))]]) for p in poses]
     scene = o3d.io.read_triangle_mesh(str(Path(truth) / "scene.ply"))
-    eval_box = box if box is not None else _truth_objects_box(Path(truth), EVAL_MARGIN)
+    eval_box = box if box is not None else true_objects_box(Path(truth), EVAL_MARGIN)
     if eval_box is None:
         eval_box = (np.asarray(registered.get_min_bound()), np.asarray(registered.get_max_bound()))
     truth_pts = metrics.visible_samples(scene, poses, images.left, max_depth, eval_box)
-    sample = metrics.sample(registered, 200_000)
-    refine = metrics.refine_registration(sample, truth_pts)
+    sample = meshes.sample(registered, 200_000)
+    refine = meshes.refine_registration(sample, truth_pts)
     registered.transform(refine)
-    out.update(metrics.placement_error(np.asarray(mesh.vertices), refine @ align))
+    out.update(meshes.placement_error(np.asarray(mesh.vertices), refine @ align))
     registered = registered.crop(o3d.geometry.AxisAlignedBoundingBox(*eval_box))
-    return {**out, **metrics.evaluate(registered, scene, truth_pts), "truth_samples": int(len(truth_pts)),
+    return {**out, **meshes.evaluate(registered, scene, truth_pts), "truth_samples": int(len(truth_pts)),
             "evaluation_box": [np.round(eval_box[0], 3).tolist(), np.round(eval_box[1], 3).tolist()]}

@@ -297,22 +297,3 @@ def mesh_from_points(sparse: SparseModel, world_align=None) -> o3d.geometry.Tria
     density = np.asarray(density)
     mesh.remove_vertices_by_mask(density < np.quantile(density, 0.1))
     return mesh
-
-
-def clean(mesh: o3d.geometry.TriangleMesh, target_triangles: int, box=None) -> o3d.geometry.TriangleMesh:
-    """Crop, drop small pieces and degenerate faces, decimate to the target."""
-    if box is not None:
-        mesh = mesh.crop(o3d.geometry.AxisAlignedBoundingBox(*box))
-    mesh.remove_degenerate_triangles()
-    mesh.remove_duplicated_triangles()
-    mesh.remove_duplicated_vertices()
-    if len(mesh.triangles):
-        clusters, counts, _ = mesh.cluster_connected_triangles()
-        clusters, counts = np.asarray(clusters), np.asarray(counts)
-        mesh.remove_triangles_by_mask(counts[clusters] < max(50, 0.01 * counts.max()))
-        mesh.remove_unreferenced_vertices()
-    if len(mesh.triangles) > target_triangles:
-        mesh = mesh.simplify_quadric_decimation(target_triangles)
-    mesh.remove_unreferenced_vertices()
-    mesh.compute_vertex_normals()
-    return mesh

@@ -27,19 +27,22 @@ def both(tmp_path_factory):
     return dive, maps
 
 
-def _states(folder) -> dict[tuple, bool]:
+def _states(folder) -> tuple[np.ndarray, np.ndarray]:
+    """(voxel keys, occupied) of a map's known voxels, keys as one integer each."""
     vm, _ = load_map(folder / "voxels.npz")
     ijk, lo = vm.known_voxels()
-    return dict(zip(map(tuple, ijk.tolist()), (lo > 0).tolist()))
+    key = ((ijk[:, 0].astype(np.int64) + 2**20) << 42) | ((ijk[:, 1].astype(np.int64) + 2**20) << 21) | (ijk[:, 2] + 2**20)
+    return key, lo > 0
 
 
 def test_the_two_files_map_to_the_same_voxels(both):
     _, maps = both
-    a, b = _states(maps["mcap"]), _states(maps["gsf"])
-    union = a.keys() | b.keys()
-    agree = sum(1 for k in union if k in a and k in b and a[k] == b[k]) / len(union)  # one side only: disagreement
-    occupied_a, occupied_b = {k for k, v in a.items() if v}, {k for k, v in b.items() if v}
-    iou = len(occupied_a & occupied_b) / len(occupied_a | occupied_b)
+    (ka, oa), (kb, ob) = _states(maps["mcap"]), _states(maps["gsf"])
+    common, ia, ib = np.intersect1d(ka, kb, assume_unique=True, return_indices=True)
+    union = len(ka) + len(kb) - len(common)
+    agree = np.count_nonzero(oa[ia] == ob[ib]) / union  # a voxel known to one side only: a disagreement
+    occupied = np.count_nonzero(oa[ia] & ob[ib])
+    iou = occupied / (np.count_nonzero(oa) + np.count_nonzero(ob) - occupied)
     assert agree >= 0.99 and iou >= 0.99, (agree, iou)
 
 

@@ -10,7 +10,8 @@ import pytest
 from auvpost.geometry import transform_matrix
 from auvpost.io.bag import DiveLog
 from auvpost.photogrammetry.config import ReconstructConfig
-from auvpost.photogrammetry.dense import (MotionDepth, PairDepth, _agreeing_left_depth, canonical_order, clean,
+from auvpost.meshes import clean
+from auvpost.photogrammetry.dense import (MotionDepth, PairDepth, _agreeing_left_depth, canonical_order,
                                           combine_depths)
 from auvpost.vision.stereo import Rectifier
 from tests.conftest import SAMPLE

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from auvpost.photogrammetry.metrics import placement_error
+from auvpost.meshes import placement_error
 
 
 def test_placement_error_is_how_far_the_alignment_moves_the_model():

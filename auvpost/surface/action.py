@@ -1,0 +1,85 @@
+"""`auvpost model`: a 3D model of what the range sensor saw — the MBES (or any sonar the map reads) of a dive or a
+survey file — with its accuracy against the truth where the dive has one."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import open3d as o3d
+
+from auvpost import meshes
+from auvpost.config import Config, as_dict
+from auvpost.io.dive import DiveInput, open_log
+from auvpost.io.exports import write_coloured_mesh, write_ply_points
+from auvpost.io.objects import object_box
+from auvpost.io.truth import true_objects_box
+from auvpost.io.workspace import StepResult, Workspace, write_json
+from auvpost.mapping.rays import sonar_pings
+from auvpost.progress import progress
+from auvpost.surface.mesh import filtered, height_colours, surface
+from auvpost.surface.points import Returns, collect
+from auvpost.surface.visibility import seen_by_sonar
+
+STEP = "model"
+TRUTH_SPACING = 0.02  # m between the truth samples recall is measured on
+TAUS = (0.05, 0.1)  # m: F-score thresholds, the range sensors' (a sonar's footprint is centimetres to decimetres)
+
+
+def run(dive: DiveInput, ws: Workspace, config: Config, *, force: bool = False) -> StepResult:
+    """Model the dive's range returns into WS/model/ (skipped when inputs and config are unchanged)."""
+    mc = config.model
+    inputs = {"log": dive.log}
+    detections = ws.step_dir("map") / "detections.json"
+    if mc.object and detections.exists():
+        inputs["detections"] = detections
+    if dive.objects is not None:
+        inputs["objects"] = dive.objects
+    if dive.truth is not None and (dive.truth / "scene.ply").exists():
+        inputs["truth"] = dive.truth / "scene.ply"
+
+    def build(out: Path) -> None:
+        t0 = time.perf_counter()
+        box = None
+        if mc.object:
+            lo, hi = object_box(mc.object, objects=dive.objects, detections=detections)
+            box = (lo - mc.region_margin, hi + mc.region_margin)
+        spacing = mc.spacing or config.map.resolution / 2
+        with open_log(dive.log, config.ingest) as log, progress("placing the returns", total=sonar_pings(log)) as advance:
+            returns = collect(log, config.map, spacing=spacing, box=box, advance=advance)
+            georef = log.georef
+        pcd = filtered(returns, spacing, mc)
+        mesh = surface(pcd, spacing, mc, box)
+        write_coloured_mesh(out, np.asarray(mesh.vertices), np.asarray(mesh.triangles), height_colours(mesh))
+        write_ply_points(out / "returns.ply", np.asarray(pcd.points))
+        stats = {"frame": returns.frame, "georef": georef.as_dict() if georef is not None else None,
+                 "object": mc.object, "box": None if box is None else [np.round(b, 3).tolist() for b in box],
+                 "spacing_m": spacing, "returns": int(returns.stats.hits), "returns_in_region": int(returns.counts.sum()),
+                 "points_thinned": int(len(returns.points)), "points_kept": int(len(pcd.points)),
+                 "pings": int(len(returns.ping_origins)), "triangles": int(len(mesh.triangles))}
+        if "truth" in inputs:
+            stats.update(_accuracy(mesh, returns, dive.truth, box, spacing))
+        stats["seconds"] = round(time.perf_counter() - t0, 2)
+        write_json(out / "metrics.json", stats)
+
+    cfg = {"ingest": as_dict(config.ingest), "map": as_dict(config.map), "model": as_dict(mc)}
+    return ws.run_step(STEP, inputs=inputs, config=cfg, build=build, force=force)
+
+
+def _accuracy(mesh, returns: Returns, truth: Path, box, spacing: float) -> dict:
+    """The model against the true scene in the evaluation box (the object's, else the true objects'): registered
+    onto the truth by ICP (so the F-scores measure shape; placement_error says how far that moved it), recall on
+    the true surface the sonar could see."""
+    scene = o3d.io.read_triangle_mesh(str(truth / "scene.ply"))
+    eval_box = box or true_objects_box(truth, 1.0) or (np.asarray(mesh.get_min_bound()), np.asarray(mesh.get_max_bound()))
+    local = scene.crop(o3d.geometry.AxisAlignedBoundingBox(*eval_box))
+    pts = meshes.sample(local, meshes.sample_count(local, TRUTH_SPACING))
+    seen = pts[seen_by_sonar(pts, scene, returns, fan_thickness=max(2 * spacing, 0.1))]
+    refine = meshes.refine_registration(meshes.sample(mesh, 100_000), seen, max_distance=0.3)
+    registered = o3d.geometry.TriangleMesh(mesh)
+    registered.transform(refine)
+    registered = registered.crop(o3d.geometry.AxisAlignedBoundingBox(*eval_box))
+    return {**meshes.placement_error(np.asarray(mesh.vertices), refine), **meshes.evaluate(registered, scene, seen, taus=TAUS),
+            "truth_samples_seen": int(len(seen)), "truth_samples": int(len(pts)),
+            "evaluation_box": [np.round(eval_box[0], 3).tolist(), np.round(eval_box[1], 3).tolist()]}
