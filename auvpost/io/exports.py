@@ -34,12 +34,12 @@ def write_geotiff(path: Path, grid: np.ndarray, *, x0: float, y0: float, resolut
     With a crs (pyproj), x0 and y0 are relative to origin (a local grid's, in that CRS) and the file is placed in
     the CRS with its EPSG code; without, the grid stays in the local frame, named in the file's tags."""
     import rasterio
+    from affine import Affine
     from rasterio.enums import Resampling
-    from rasterio.transform import from_origin
 
     values = np.ascontiguousarray(grid[::-1].astype(np.float32))
     rows, cols = values.shape
-    transform = from_origin(origin[0] + x0, origin[1] + y0 + rows * resolution, resolution, resolution)
+    transform = Affine(resolution, 0.0, origin[0] + x0, 0.0, -resolution, origin[1] + y0 + rows * resolution)  # north up
     tiled = rows >= 16 and cols >= 16
     with atomic_path(path) as tmp:
         with rasterio.open(tmp, "w", driver="GTiff", height=rows, width=cols, count=1, dtype="float32",

@@ -68,6 +68,11 @@ def run_reconstruct(dive: DiveInput, workspace: Workspace, config: Config, *, fo
     return run(dive.log, workspace, config, objects=dive.objects, truth=dive.truth, force=force)
 
 
+def run_model(dive: DiveInput, workspace: Workspace, config: Config, *, force: bool = False) -> StepResult:
+    from auvpost.surface.action import run
+    return run(dive, workspace, config, force=force)
+
+
 def run_report(dive: DiveInput, workspace: Workspace, config: Config, *, force: bool = False) -> StepResult:
     from auvpost.report.action import run
     return run([workspace], workspace, config.report, force=force)
@@ -90,5 +95,7 @@ STAGES: dict[str, StageType] = {
                                                        "(auvpost reference); options: the reference section"),
     "reconstruct": StageType("reconstruct", run_reconstruct, "the textured 3D model (auvpost reconstruct); options: "
                                                              "the reconstruct section"),
+    "model": StageType("model", run_model, "the 3D model from the range returns, checked against the photogrammetric "
+                                           "one where it exists (auvpost model); options: the model section"),
     "report": StageType("report", run_report, "the dive's self-contained HTML report; options: the report section"),
 }

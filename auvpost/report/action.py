@@ -152,6 +152,11 @@ def dive_section(ws: Workspace, cfg: ReportConfig) -> dict:
     model = _load_json(ws.step_dir("reconstruct") / "metrics.json")
     if model:
         section["model"] = {k: model.get(k) for k in MODEL_KEYS} | {f"F@{k} m": v for k, v in model.get("fscore", {}).items()}
+    ranged = _load_json(ws.step_dir("model") / "metrics.json")
+    if ranged:
+        section["range_model"] = ({k: ranged.get(k) for k in ("returns_in_region", "points_kept", "triangles", "placement_error_m")}
+                                  | {f"F@{k} m": v for k, v in ranged.get("fscore", {}).items()}
+                                  | {f"vs photogrammetry: {k}": v for k, v in (ranged.get("photogrammetry") or {}).items()})
     coverage = _load_json(ws.step_dir("plan/coverage") / "coverage.json")
     if coverage:
         section["coverage"] = {oid: {k: v for k, v in c.items() if k != "gaps"} | {"gaps": len(c["gaps"]),
@@ -300,6 +305,10 @@ def _dive_parts(s: dict, index: int) -> dict[str, list[str]]:
     if "model" in s:
         parts["3D model"].insert(0, "<p>reconstruct/model.glb (glTF, textured), model.obj, model.ply</p>"
                                  + _fields(s["model"]))
+    if "range_model" in s:
+        parts["3D model"].append("<p>model/model.glb: the model from the sonar's returns alone (coloured by height), "
+                                 "and its distance to the photogrammetric one where both saw the surface</p>"
+                                 + _fields(s["range_model"]))
     if "coverage" in s:
         parts["Coverage audit"].append(_table(
             ["object", "surface m²", "images", "camera seen", "≥ min views", "sonar confirmed", "gaps", "largest gap m²"],

@@ -18,12 +18,14 @@ from auvpost.io.truth import true_objects_box
 from auvpost.io.workspace import StepResult, Workspace, write_json
 from auvpost.mapping.rays import sonar_pings
 from auvpost.progress import progress
+from auvpost.surface.fusion import compare
 from auvpost.surface.mesh import filtered, height_colours, surface
 from auvpost.surface.points import Returns, collect
 from auvpost.surface.visibility import seen_by_sonar
 
 STEP = "model"
-TRUTH_SPACING = 0.02  # m between the truth samples recall is measured on
+TRUTH_SPACING = 0.03  # m between the truth samples recall is measured on
+ICP_SAMPLES = 30_000  # model samples registered onto the truth
 TAUS = (0.05, 0.1)  # m: F-score thresholds, the range sensors' (a sonar's footprint is centimetres to decimetres)
 
 
@@ -38,6 +40,9 @@ def run(dive: DiveInput, ws: Workspace, config: Config, *, force: bool = False) 
         inputs["objects"] = dive.objects
     if dive.truth is not None and (dive.truth / "scene.ply").exists():
         inputs["truth"] = dive.truth / "scene.ply"
+    photo = ws.step_dir("reconstruct") / "model.ply"
+    if photo.exists():  # the same dive's photogrammetric model: one sensor checks the other
+        inputs["photogrammetry"] = photo
 
     def build(out: Path) -> None:
         t0 = time.perf_counter()
@@ -60,6 +65,8 @@ def run(dive: DiveInput, ws: Workspace, config: Config, *, force: bool = False) 
                  "pings": int(len(returns.ping_origins)), "triangles": int(len(mesh.triangles))}
         if "truth" in inputs:
             stats.update(_accuracy(mesh, returns, dive.truth, box, spacing))
+        if "photogrammetry" in inputs:
+            stats["photogrammetry"] = compare(mesh, photo, spacing=2 * spacing, box=box)
         stats["seconds"] = round(time.perf_counter() - t0, 2)
         write_json(out / "metrics.json", stats)
 
@@ -76,7 +83,7 @@ def _accuracy(mesh, returns: Returns, truth: Path, box, spacing: float) -> dict:
     local = scene.crop(o3d.geometry.AxisAlignedBoundingBox(*eval_box))
     pts = meshes.sample(local, meshes.sample_count(local, TRUTH_SPACING))
     seen = pts[seen_by_sonar(pts, scene, returns, fan_thickness=max(2 * spacing, 0.1))]
-    refine = meshes.refine_registration(meshes.sample(mesh, 100_000), seen, max_distance=0.3)
+    refine = meshes.refine_registration(meshes.sample(mesh, ICP_SAMPLES), seen, max_distance=0.3)
     registered = o3d.geometry.TriangleMesh(mesh)
     registered.transform(refine)
     registered = registered.crop(o3d.geometry.AxisAlignedBoundingBox(*eval_box))

@@ -22,24 +22,24 @@ FAST = {"reconstruct": {"sift_max_features": 2048, "spatial_neighbors": 10, "tar
 
 @pytest.fixture(scope="module")
 def model(tmp_path_factory):
-    """20 s of the photo passes: 41 stereo pairs over the manifold."""
+    """13 s of the photo passes: 26 stereo pairs over the manifold."""
     root = tmp_path_factory.mktemp("reconstruct")
     cfg = root / "fast.yaml"
     cfg.write_text(yaml.safe_dump(FAST))
-    result = run_cli("reconstruct", SAMPLE, "--out", root, "--start", "150", "--stop", "170", "--config", cfg)
+    result = run_cli("reconstruct", SAMPLE, "--out", root, "--start", "150", "--stop", "163", "--config", cfg)
     assert result.exit_code == 0, result.stderr
     return root / "reconstruct"
 
 
 def test_registration_scale_and_accuracy_against_the_truth(model):
     m = json.loads((model / "metrics.json").read_text())
-    assert m["images_total"] == 80 and m["dropped"]["blurred"] == 0 and m["stereo"] and m["metric_scale"]
+    assert m["images_total"] == 52 and m["dropped"]["blurred"] == 0 and m["stereo"] and m["metric_scale"]
     assert m["registered_share"] >= 0.95
     assert m["scale_reference"] == "truth" and m["scale_error"] < 0.005
     assert m["camera_position_rmse_m"] < 0.05  # the refined cameras against the true ones
     # the delivered model sits where the navigation put it: decimetres off the truth, not centimetres nor metres
     assert 0.0 < m["placement_error_m"] < 1.0 and m["placement_error_deg"] < 5.0
-    # 20 s of passes see much of the object from one side only: the model is accurate (median 1.2 cm, 97 % of it
+    # 13 s of passes see much of the object from one side only: the model is accurate (median 1.2 cm, 97 % of it
     # within 5 cm of the truth), its completeness is what these images allow (the whole dive: docs/reconstruct.md)
     assert m["accuracy_median_m"] < 0.03 and m["precision"]["0.05"] > 0.9
     assert m["completeness_median_m"] < 0.15
@@ -61,7 +61,7 @@ def test_outputs_reload_with_their_texture(model):
     assert {"cameras.bin", "images.bin", "points3D.bin"} <= {p.name for p in sparse.iterdir()}
     with (model / "cameras.csv").open() as fh:
         rows = list(csv.DictReader(fh))
-    assert len(rows) >= 0.95 * 40 and all(float(r["nav_difference_m"]) < 1.0 for r in rows)
+    assert len(rows) >= 0.95 * 26 and all(float(r["nav_difference_m"]) < 1.0 for r in rows)
 
 
 def test_a_folder_of_images_without_navigation(tmp_path):

@@ -46,9 +46,9 @@ def test_unreachable_scheduler(tmp_path):
 
 
 def test_sample_pipeline_skips_forces_and_restarts_from_a_stage(tmp_path):
-    # the inspection chain without its model (tests/report runs all of it once): the runner's behaviour, in seconds
+    # the inspection chain without its models (tests/report runs all of it once): the runner's behaviour, in seconds
     spec = yaml.safe_load((REPO / "pipelines" / "inspection.yaml").read_text())
-    spec["stages"] = [s for s in spec["stages"] if s["type"] != "reconstruct"]
+    spec["stages"] = [s for s in spec["stages"] if s["type"] not in ("reconstruct", "model")]
     next(s for s in spec["stages"] if s["type"] == "report")["options"] = {"views": False}  # figures: seconds, not tens
     pipe = tmp_path / "inspection_without_model.yaml"
     pipe.write_text(yaml.safe_dump(spec))

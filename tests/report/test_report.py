@@ -50,6 +50,11 @@ def test_the_main_job_makes_the_model_and_the_report_shows_it(inspection):
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
     assert [d["matched_object"] for d in dive["detections"]] == ["manifold_1"]
     assert dive["nav_error_vs_truth_m"]["median"] < 0.5
+    # the model from the MBES alone, and the photogrammetric one checked against it where both saw the manifold
+    ranged = json.loads((ws / "model" / "metrics.json").read_text())
+    assert ranged["fscore"]["0.1"] >= 0.7 and ranged["photogrammetry"]["median_distance_m"] <= 0.10
+    assert ranged["photogrammetry"]["overlap_share"] > 0.5
+    assert dive["range_model"]["vs photogrammetry: median_distance_m"] == ranged["photogrammetry"]["median_distance_m"]
 
 
 def test_report_opens_offline_with_live_3d_views_and_no_sideways_scroll(inspection, tmp_path):
