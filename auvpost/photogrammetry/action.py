@@ -83,7 +83,7 @@ def run(source: Path, ws: Workspace, config: Config, *, objects: Path | None = N
         poses = [sparse.world_from_left[n] for n in names]
         t0 = time.perf_counter()
         cal = images.left if images.left is not None else calibration_of_camera(next(iter(sparse.reconstruction.cameras.values())))
-        corners, faces, uv, texture = bake(mesh, [images.root / "left" / n for n in names], poses, cal,
+        corners, faces, uv, texture, _ = bake(mesh, [images.root / "left" / n for n in names], poses, cal,
                                            rc.texture_size, rc.max_depth)
         export(out, corners, faces, uv, texture)
         t_texture = time.perf_counter() - t0

@@ -40,8 +40,9 @@ def best_views(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray, pos
 
 
 def bake(mesh: o3d.geometry.TriangleMesh, image_paths: list[Path], poses: list[np.ndarray], cal, size: int,
-         max_depth: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(vertices per corner (3F, 3), faces (F, 3), uv (3F, 2), texture RGB (size, size, 3) uint8)."""
+         max_depth: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(vertices per corner (3F, 3), faces (F, 3), uv (3F, 2), texture RGB (size, size, 3) uint8, per face the
+    image it was textured from (F,), −1 where none saw it: the vertex colours, else grey)."""
     v, f = np.asarray(mesh.vertices), np.asarray(mesh.triangles)
     mesh.compute_triangle_normals()
     n = np.asarray(mesh.triangle_normals)
@@ -93,7 +94,7 @@ def bake(mesh: o3d.geometry.TriangleMesh, image_paths: list[Path], poses: list[n
     uv = np.stack([t0, t1, t2], 1).reshape(-1, 2) / size
     uv[:, 1] = 1.0 - uv[:, 1]  # image rows grow downwards, texture v upwards
     corners = v[f].reshape(-1, 3)
-    return corners, np.arange(len(f) * 3).reshape(-1, 3), uv, texture
+    return corners, np.arange(len(f) * 3).reshape(-1, 3), uv, texture, view
 
 
 def export(folder: Path, corners: np.ndarray, faces: np.ndarray, uv: np.ndarray, texture: np.ndarray) -> None:

@@ -3,6 +3,7 @@ survey file — with its accuracy against the truth where the dive has one."""
 
 from __future__ import annotations
 
+import shutil
 import time
 from pathlib import Path
 
@@ -14,9 +15,13 @@ from auvpost.config import Config, as_dict
 from auvpost.io.dive import DiveInput, open_log
 from auvpost.io.exports import write_coloured_mesh, write_ply_points
 from auvpost.io.objects import object_box
+from auvpost.io.records import Role
 from auvpost.io.truth import true_objects_box
 from auvpost.io.workspace import StepResult, Workspace, write_json
 from auvpost.mapping.rays import sonar_pings
+from auvpost.photogrammetry.errors import ReconstructionError
+from auvpost.photogrammetry.images import from_dive
+from auvpost.photogrammetry.texture import bake, export
 from auvpost.progress import progress
 from auvpost.surface.fusion import compare
 from auvpost.surface.mesh import filtered, height_colours, surface
@@ -51,18 +56,23 @@ def run(dive: DiveInput, ws: Workspace, config: Config, *, force: bool = False) 
             lo, hi = object_box(mc.object, objects=dive.objects, detections=detections)
             box = (lo - mc.region_margin, hi + mc.region_margin)
         spacing = mc.spacing or config.map.resolution / 2
-        with open_log(dive.log, config.ingest) as log, progress("placing the returns", total=sonar_pings(log)) as advance:
-            returns = collect(log, config.map, spacing=spacing, box=box, advance=advance)
+        with open_log(dive.log, config.ingest) as log:
+            with progress("placing the returns", total=sonar_pings(log)) as advance:
+                returns = collect(log, config.map, spacing=spacing, box=box, advance=advance)
             georef = log.georef
-        pcd = filtered(returns, spacing, mc)
-        mesh = surface(pcd, spacing, mc, box)
-        write_coloured_mesh(out, np.asarray(mesh.vertices), np.asarray(mesh.triangles), height_colours(mesh))
+            pcd = filtered(returns, spacing, mc)
+            mesh = surface(pcd, spacing, mc, box)
+            colours = height_colours(mesh)
+            views, textured = _texture(log, mesh, colours, box, config, out) if mc.texture else (0, 0.0)
+        if not views:
+            write_coloured_mesh(out, np.asarray(mesh.vertices), np.asarray(mesh.triangles), colours)
         write_ply_points(out / "returns.ply", np.asarray(pcd.points))
         stats = {"frame": returns.frame, "georef": georef.as_dict() if georef is not None else None,
                  "object": mc.object, "box": None if box is None else [np.round(b, 3).tolist() for b in box],
                  "spacing_m": spacing, "returns": int(returns.stats.hits), "returns_in_region": int(returns.counts.sum()),
                  "points_thinned": int(len(returns.points)), "points_kept": int(len(pcd.points)),
-                 "pings": int(len(returns.ping_origins)), "triangles": int(len(mesh.triangles))}
+                 "pings": int(len(returns.ping_origins)), "triangles": int(len(mesh.triangles)), "texture_views": views,
+                 "textured_share": textured}
         if "truth" in inputs:
             stats.update(_accuracy(mesh, returns, dive.truth, box, spacing))
         if "photogrammetry" in inputs:
@@ -72,6 +82,30 @@ def run(dive: DiveInput, ws: Workspace, config: Config, *, force: bool = False) 
 
     cfg = {"ingest": as_dict(config.ingest), "map": as_dict(config.map), "model": as_dict(mc)}
     return ws.run_step(STEP, inputs=inputs, config=cfg, build=build, force=force)
+
+
+def _texture(log, mesh, colours: np.ndarray, box, config: Config, out: Path) -> tuple[int, float]:
+    """Bake the dive's photographs onto the range model where they saw it (navigation poses: the model is in the
+    navigation's frame), the rest in its height colours; writes the model files and returns (images used, share
+    of the faces textured from one). (0, 0.0): the dive has no cameras, or none sees the model — the caller
+    writes the height-coloured model."""
+    if log.topic_for(Role.STEREO_LEFT, required=False) is None:
+        return 0, 0.0
+    work = out / "work"
+    try:
+        try:
+            images = from_dive(log, work, config.reconstruct, region=box)
+        except ReconstructionError:
+            return 0, 0.0
+        keep = np.unique(np.linspace(0, len(images.names) - 1, min(config.model.texture_views, len(images.names))).astype(int))
+        mesh.vertex_colors = o3d.utility.Vector3dVector(colours / 255.0)
+        corners, faces, uv, texture, view = bake(mesh, [images.paths()[i] for i in keep],
+                                           [images.world_from_left[i] for i in keep], images.left,
+                                           config.model.texture_size, config.reconstruct.max_depth)
+        export(out, corners, faces, uv, texture)
+        return int(len(keep)), round(float(np.mean(view >= 0)), 4)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
 
 
 def _accuracy(mesh, returns: Returns, truth: Path, box, spacing: float) -> dict:

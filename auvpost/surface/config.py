@@ -19,8 +19,11 @@ class ModelConfig:
     trim_distance: float | None = None  # m: surface farther than this from every return is cut (Poisson fills the
     #                                     holes it cannot see); None: 3 × spacing
     target_triangles: int = 200_000
+    texture: bool = True  # texture from the dive's cameras where they saw the surface (the rest keeps its height colour)
+    texture_size: int = 2048  # texels a side
+    texture_views: int = 60  # images at most, evenly in time among those that see the box (navigation poses)
 
     def __post_init__(self) -> None:
         check_options(self, positive=("spacing", "outlier_neighbours", "outlier_std", "normal_radius", "poisson_depth",
-                                      "trim_distance", "target_triangles"),
+                                      "trim_distance", "target_triangles", "texture_size", "texture_views"),
                       non_negative=("region_margin",))

@@ -8,7 +8,9 @@ import re
 import subprocess
 
 import cv2
+import numpy as np
 import pytest
+import trimesh
 
 from tests.conftest import REPO, SAMPLE
 from tests.helpers import assert_clean_error, run_cli
@@ -54,6 +56,9 @@ def test_the_main_job_makes_the_model_and_the_report_shows_it(inspection):
     ranged = json.loads((ws / "model" / "metrics.json").read_text())
     assert ranged["fscore"]["0.1"] >= 0.7 and ranged["photogrammetry"]["median_distance_m"] <= 0.10
     assert ranged["photogrammetry"]["overlap_share"] > 0.5
+    assert ranged["texture_views"] > 5 and ranged["textured_share"] > 0.1  # the photographs on the range model
+    image = next(iter(trimesh.load(ws / "model" / "model.glb").geometry.values())).visual.material.baseColorTexture
+    assert image is not None and np.asarray(image).std() > 10
     assert dive["range_model"]["vs photogrammetry: median_distance_m"] == ranged["photogrammetry"]["median_distance_m"]
 
 
