@@ -75,6 +75,18 @@ def _outcome(result) -> str:
     return "up to date, skipped" if result.skipped else f"{result.seconds:.1f} s"
 
 
+def _run_dive_step(run, dive: Path, out: Path, *, objects, config, overrides: dict, force: bool) -> None:
+    """A step on one dive: its input resolved, the config of its folder overlaid, the action run, one line out."""
+    from auvpost.config import load_config
+    from auvpost.io.dive import DiveInput
+    from auvpost.io.workspace import Workspace
+
+    source = DiveInput.resolve(dive, objects=objects)
+    cfg = load_config(dive_dir=source.folder, config_file=config, overrides=overrides)
+    result = run(source, Workspace(out), cfg, force=force)
+    typer.echo(f"{result.directory} ({_outcome(result)})")
+
+
 def _read_overrides(nav_topic, sonar_topic, left_topic, right_topic) -> dict:
     topics = {k: v for k, v in {"nav": nav_topic, "sonar": sonar_topic, "left": left_topic, "right": right_topic}.items() if v}
     return {"ingest": {"topics": topics}} if topics else {}
@@ -217,9 +229,6 @@ def map_(
 ) -> None:
     """Occupancy voxel map from the MBES (a ROS log, or an echosounder's .kmall, .all or .gsf), elevation and
     information maps, and the objects found in them."""
-    from auvpost.config import load_config
-    from auvpost.io.dive import DiveInput
-    from auvpost.io.workspace import Workspace
     from auvpost.mapping.action import run
 
     overrides = _read_overrides(nav_topic, sonar_topic, None, None)
@@ -235,10 +244,7 @@ def map_(
         overrides["map"] = mapping
     if crs:
         overrides.setdefault("ingest", {})["crs"] = crs
-    source = DiveInput.resolve(dive, objects=objects)
-    cfg = load_config(dive_dir=source.folder, config_file=config, overrides=overrides)
-    result = run(source, Workspace(out), cfg, force=force)
-    typer.echo(f"{result.directory} ({_outcome(result)})")
+    _run_dive_step(run, dive, out, objects=objects, config=config, overrides=overrides, force=force)
 
 
 @app.command()
@@ -255,9 +261,6 @@ def model(
 ) -> None:
     """A 3D model of what the range sensor saw: returns placed at their own times, filtered, meshed (screened
     Poisson, trimmed to the returns), coloured by height; scored against the truth of a simulated dive."""
-    from auvpost.config import load_config
-    from auvpost.io.dive import DiveInput
-    from auvpost.io.workspace import Workspace
     from auvpost.surface.action import run
 
     overrides = _read_overrides(nav_topic, sonar_topic, None, None)
@@ -265,10 +268,7 @@ def model(
         overrides["map"] = {"resolution": resolution}
     if object_id:
         overrides["model"] = {"object": object_id}
-    source = DiveInput.resolve(dive, objects=objects)
-    cfg = load_config(dive_dir=source.folder, config_file=config, overrides=overrides)
-    result = run(source, Workspace(out), cfg, force=force)
-    typer.echo(f"{result.directory} ({_outcome(result)})")
+    _run_dive_step(run, dive, out, objects=objects, config=config, overrides=overrides, force=force)
 
 
 @app.command()

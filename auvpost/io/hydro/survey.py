@@ -71,6 +71,7 @@ class SurveyLog:
         self.options = options or ReadOptions()
         self.georef: LocalGrid | None = None
         self._summaries: list[FileSummary] | None = None
+        self._track: NavTrack | None = None
 
     def __enter__(self) -> SurveyLog:
         first = next(self.swaths(), None)
@@ -148,7 +149,10 @@ class SurveyLog:
             yield NavSample(t=t, position=samples[t][0], orientation=samples[t][1], covariance=None, frame_id=FRAME)
 
     def nav_track(self) -> NavTrack:
-        return NavTrack.from_samples(self.navigation(), max_gap=self.options.max_nav_gap)
+        """The pings' track, read once (map and sonar() both need it; it is a few floats per ping)."""
+        if self._track is None:
+            self._track = NavTrack.from_samples(self.navigation(), max_gap=self.options.max_nav_gap)
+        return self._track
 
     def sonar(self, *, start: float | None = None, stop: float | None = None) -> Iterator[SonarPing]:
         """Each ping's soundings as beams: from the reference point at the beam's return time (ping time + its
