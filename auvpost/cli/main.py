@@ -178,6 +178,8 @@ def simulate(
     beams: Annotated[Optional[int], typer.Option(help="MBES beams per ping.")] = None,
     ping_rate: Annotated[Optional[float], typer.Option(help="MBES pings per second.")] = None,
     no_photo: Annotated[bool, typer.Option("--no-photo", help="Survey only, no stereo photo passes.")] = False,
+    no_survey: Annotated[bool, typer.Option("--no-survey", help="No lawnmower survey (e.g. only the scan mission).")] = False,
+    mission: Annotated[Optional[Path], typer.Option(help="A scan mission (plan scan's mission.yaml) flown last with a 3D laser scanner on /scanner/points.")] = None,
     imaging_sonar: Annotated[bool, typer.Option("--imaging-sonar", help="Log a forward-looking imaging sonar too.")] = False,
     sidescan: Annotated[bool, typer.Option("--sidescan", help="Log a side-scan sonar on the survey legs (sidescan.xtf).")] = False,
     gsf: Annotated[bool, typer.Option("--gsf", help="Also write the MBES soundings as GSF (dive.gsf), placed on the Earth.")] = False,
@@ -188,7 +190,10 @@ def simulate(
     from auvpost.config import load_config
     from auvpost.sim.dive import simulate as run_simulation
 
-    sim: dict = {"scene": scene, "seed": seed, "format": fmt, "duration": duration, "photo_passes": not no_photo}
+    sim: dict = {"scene": scene, "seed": seed, "format": fmt, "duration": duration, "photo_passes": not no_photo,
+                 "survey": not no_survey}
+    if mission is not None:
+        sim["mission"] = str(mission)
     if extra_mesh is not None:
         sim["extra_mesh"] = str(extra_mesh)
     if image_size:

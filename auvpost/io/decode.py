@@ -202,7 +202,7 @@ def sonar(msg: object, msgtype: str, *, convention: SonarConvention, max_range: 
         inten = np.asarray(msg.intensities, float) if len(msg.intensities) == n else np.zeros(n)
         offsets = msg.time_increment * np.arange(n)
     elif kind in ("PointCloud2", "PointCloud"):
-        points, inten = _cloud_points(msg, kind)
+        points, inten, point_times = _cloud_points(msg, kind)
         dirs, ranges = _unit(points)
         limit = max_range
         groups = None
@@ -220,7 +220,7 @@ def sonar(msg: object, msgtype: str, *, convention: SonarConvention, max_range: 
         n = len(ranges)
         angles = np.arctan2(dirs[:, 1], dirs[:, 0])
         valid = _limits(ranges, max_range)
-        offsets = np.zeros(n)
+        offsets = point_times if point_times is not None and groups is None else np.zeros(n)
     elif kind == "SonarDetections":  # the hot path of MBES logs: as few array passes as possible
         twtt = np.asarray(msg.two_way_travel_times, np.float64)
         n = twtt.size
@@ -318,18 +318,24 @@ def _profile_returns(dirs: np.ndarray, ranges: np.ndarray, inten: np.ndarray, gr
     return unit, np.array(beam_ranges), np.array(beam_inten), float(ranges.max())
 
 
-def _cloud_points(msg: object, kind: str) -> tuple[np.ndarray, np.ndarray | None]:
-    """(points, intensities or None when the cloud has none) of a PointCloud / PointCloud2."""
+# per-point time fields of clouds as drivers log them: name → (scale to s, relative to the header stamp or not)
+_CLOUD_TIMES = {"time": (1.0, True), "t": (1e-9, True), "timestamp": (1.0, False)}
+
+
+def _cloud_points(msg: object, kind: str) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """(points, intensities or None, each point's time after the header stamp in s or None) of a PointCloud /
+    PointCloud2; the time from a `time` (s, Velodyne-type), `t` (ns, Ouster-type) or `timestamp` (absolute s) field."""
     if kind == "PointCloud":
         pts = np.array([[p.x, p.y, p.z] for p in msg.points], float).reshape(-1, 3)
         inten = None
         for ch in msg.channels:
             if ch.name.lower() in ("intensity", "intensities") and len(ch.values) == len(pts):
                 inten = np.asarray(ch.values, float)
-        return pts, inten
+        return pts, inten, None
     endian = ">" if msg.is_bigendian else "<"
     fields = {f.name: f for f in msg.fields}
-    names = [n for n in ("x", "y", "z", "intensity") if n in fields]
+    clock = next((n for n in _CLOUD_TIMES if n in fields), None)
+    names = [n for n in ("x", "y", "z", "intensity") if n in fields] + ([clock] if clock else [])
     dtype = np.dtype({
         "names": names,
         "formats": [endian + _PC2_DTYPES[fields[n].datatype] for n in names],
@@ -340,7 +346,13 @@ def _cloud_points(msg: object, kind: str) -> tuple[np.ndarray, np.ndarray | None
     arr = np.frombuffer(np.asarray(msg.data, np.uint8).tobytes(), dtype=dtype, count=count)
     pts = np.stack([arr["x"], arr["y"], arr["z"]], axis=1).astype(float)
     inten = arr["intensity"].astype(float) if "intensity" in names else None
-    return pts, inten
+    times = None
+    if clock:
+        scale, relative = _CLOUD_TIMES[clock]
+        times = arr[clock].astype(float) * scale
+        if not relative:
+            times -= msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    return pts, inten, times
 
 
 _SONAR_DTYPES = {0: "u1", 1: "i1", 2: "u2", 3: "i2", 4: "u4", 5: "i4", 8: "f4"}

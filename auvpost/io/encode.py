@@ -69,16 +69,20 @@ def _points(ping: SonarPing) -> np.ndarray:
     return ping.directions * r[:, None]
 
 
-def point_cloud2(w: LogWriter, ping: SonarPing) -> object:
-    """A ping → PointCloud2 with x, y, z, intensity float32 fields (invalid beams as NaN points)."""
+def point_cloud2(w: LogWriter, ping: SonarPing, *, timed: bool = False) -> object:
+    """A ping → PointCloud2 with x, y, z, intensity float32 fields (invalid beams as NaN points); timed adds each
+    point's time after the header stamp (s, float32 `time`, as Velodyne-type drivers log it)."""
     pts = _points(ping)
     n = len(pts)
-    data = np.column_stack([pts, ping.intensities]).astype("<f4")
+    names = ("x", "y", "z", "intensity") + (("time",) if timed else ())
+    columns = [pts, ping.intensities] + ([ping.time_offsets] if timed else [])
+    data = np.column_stack(columns).astype("<f4")
     fields = [w.msg("sensor_msgs/msg/PointField", name=name, offset=4 * i, datatype=7, count=1)
-              for i, name in enumerate(("x", "y", "z", "intensity"))]
+              for i, name in enumerate(names)]
+    step = 4 * len(names)
     return w.msg(
         "sensor_msgs/msg/PointCloud2", header=w.header(ping.t, ping.frame_id), height=1, width=n, fields=fields,
-        is_bigendian=False, point_step=16, row_step=16 * n, data=np.frombuffer(data.tobytes(), np.uint8), is_dense=False,
+        is_bigendian=False, point_step=step, row_step=step * n, data=np.frombuffer(data.tobytes(), np.uint8), is_dense=False,
     )
 
 

@@ -133,6 +133,30 @@ class SidescanSimConfig(EchoConfig):
 
 
 @dataclass
+class ScannerSimConfig:
+    """A 3D laser scanner (a Voyis Insight / 2G Robotics ULS class): its line swept across a window while the
+    vehicle holds station at each view of the scan mission it flies (sim.mission); one sweep is one
+    sensor_msgs/PointCloud2 (x, y, z, intensity, time) on /scanner/points, in its own frame `scanner`."""
+
+    hfov_deg: float = 90.0  # the sweep's window, as plan scan's sensors.scanner_hfov_deg / _vfov_deg assume
+    vfov_deg: float = 60.0
+    columns: int = 300  # line positions across the window (0.3°)
+    rows: int = 200  # points along the line (0.3°)
+    sweep_time: float = 4.0  # s per sweep
+    range: float = 20.0  # m, in clear water (plan scan's sensors.scanner_range)
+    range_noise: float = 0.003  # σ, m, plus range_noise_rel · range (laser triangulation: mm at 1 m, ~1 cm at 10 m)
+    range_noise_rel: float = 0.001
+    dropout: float = 0.02  # share of points with no return (dark or glancing surfaces)
+    hold: float = 2.0  # s the vehicle settles at a view before the sweep
+    yaw_rate_deg: float = 15.0  # deg/s turning on the spot to the view's heading
+    mount_xyz: list[float] = field(default_factory=lambda: [0.8, 0.0, -0.1])  # in base_link, axes as base_link's
+
+    def __post_init__(self) -> None:
+        check_options(self, positive=("hfov_deg", "vfov_deg", "columns", "rows", "sweep_time", "range", "yaw_rate_deg"),
+                      non_negative=("range_noise", "range_noise_rel", "dropout", "hold"))
+
+
+@dataclass
 class CameraConfig:
     width: int = 640
     height: int = 480
@@ -184,7 +208,9 @@ class SimConfig:
     turn_radius: float = 4.0  # m
     survey_altitude: float | None = None  # m; None = per scene
     photo_altitude: float = 3.0  # m above the object's top during photo passes
+    survey: bool = True  # the lawnmower survey first
     photo_passes: bool = True
+    mission: str | None = None  # a scan mission (`auvpost plan scan`'s mission.yaml) flown last, the scanner on
     object_position_sigma: float = 0.5  # m: a-priori database error, horizontal σ
     object_depth_sigma: float = 0.2  # m
     object_yaw_sigma_deg: float = 2.0
@@ -193,6 +219,7 @@ class SimConfig:
     scanning_sonar: ScanningSonarConfig = field(default_factory=ScanningSonarConfig)  # the tank scene's head
     imaging_sonar: ImagingSonarConfig = field(default_factory=ImagingSonarConfig)  # a forward-looking imager
     sidescan: SidescanSimConfig = field(default_factory=SidescanSimConfig)  # a side-scan on the survey legs
+    scanner: ScannerSimConfig = field(default_factory=ScannerSimConfig)  # the 3D scanner of a scan mission
     gsf: bool = False  # also write the MBES pings as the vehicle's sonar processor would: DIR/dive.gsf
     origin_lat: float = 58.97  # deg: where the scene's local grid (x east, y north of its UTM zone) has its origin
     origin_lon: float = 5.73

@@ -25,7 +25,8 @@ from auvpost.io.xtf import SidescanPing, XtfWriter
 from auvpost.progress import progress
 from auvpost.sim.config import SceneKind, ScanMessage, SimConfig, SonarMessage
 from auvpost.sim.errors import SimulationError
-from auvpost.sim.mission import build_trajectory
+from auvpost.sim.mission import Phase, build_trajectory
+from auvpost.sim.scanner import SCANNER_FRAME, LaserScanner
 from auvpost.sim.navigation import depth_to_pressure, simulate_navigation, truth_track
 from auvpost.sim.scene import Scene, build_scene
 from auvpost.sim.sonar import SCAN_LINE_TYPE, ImagingSonar, ScanningSonar, SideScan, bin_centres, scan_line_types
@@ -39,7 +40,7 @@ GSF_NAME = "dive.gsf"
 PAYLOAD_EPOCH = 1_767_225_600.0  # s: the payloads' own clock (UTC) at the dive's t = 0 (2026-01-01 00:00)
 # record time − header stamp per stream: transport and processing latency, as real logs show
 LATENCY = {"nav": 0.004, "dr": 0.004, "usbl": 0.8, "depth": 0.01, "imu": 0.002, "sonar": 0.06, "image": 0.03, "tf": 0.0,
-           "fls": 0.05, "sss": 0.0}
+           "fls": 0.05, "sss": 0.0, "scan": 0.05}
 
 # The LaserScan variant keeps its beams in the x–y plane: its mount carries the extra x ↔ z turn.
 _LASER_TO_SONAR = np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
@@ -99,12 +100,15 @@ def _events(traj, nav, config: SimConfig) -> list[tuple[float, int, str, int]]:
         streams["sss"] = sss_t[np.interp(sss_t, traj.times, traj.phase) < 0.01]
     if config.photo_passes:
         cam_t = np.arange(t0, t1, 1.0 / config.camera.rate)
-        in_photo = np.interp(cam_t, traj.times, traj.phase) > 0.99
+        in_photo = np.abs(np.interp(cam_t, traj.times, traj.phase) - Phase.PHOTO) < 0.01
         streams["image"] = cam_t[in_photo]
+    if len(traj.sweeps):
+        streams["scan"] = traj.sweeps[:, 0]
     events = [(t0, 0, "tf", 0)]
     for order, (name, times) in enumerate(sorted(streams.items()), start=1):
         jitter = rng.uniform(0, 0.001, len(times))
-        events += [(float(t + LATENCY[name] + j), order, name, i) for i, (t, j) in enumerate(zip(times, jitter))]
+        done = config.scanner.sweep_time if name == "scan" else 0.0  # a sweep is logged once it is complete
+        events += [(float(t + done + LATENCY[name] + j), order, name, i) for i, (t, j) in enumerate(zip(times, jitter))]
     heapq.heapify(events)
     return [heapq.heappop(events) for _ in range(len(events))], streams
 
@@ -115,6 +119,7 @@ def _write_log(path: Path, scene: Scene, traj, nav, config: SimConfig) -> np.nda
     rays = RayScene(scene)
     renderer = StereoRenderer(rays, config.camera) if "image" in streams else None
     fls = ImagingSonar(rays, config.imaging_sonar) if "fls" in streams else None
+    scanner = LaserScanner(rays, config.scanner) if "scan" in streams else None
     angles = mbes_angles(config.mbes)
     sonar_dirs = mbes_directions(angles)
     mount = _sonar_mount_quat(config.mbes.message)
@@ -136,6 +141,8 @@ def _write_log(path: Path, scene: Scene, traj, nav, config: SimConfig) -> np.nda
                             Transform(BODY, "camera_right_optical", renderer.right_mount, rq)]
                 if fls is not None:
                     tfs.append(Transform(BODY, "fls", fls.mount, matrix_to_quat(fls.r_bs)))
+                if scanner is not None:
+                    tfs.append(Transform(BODY, SCANNER_FRAME, scanner.mount, np.array([0, 0, 0, 1.0])))
                 w.write("/tf_static", "tf2_msgs/msg/TFMessage", t_rec, encode.tf_message(w, tfs, traj.times[0]))
             elif stream in ("nav", "dr"):
                 position = nav.position[i] if stream == "nav" else nav.dr_position[i]
@@ -175,6 +182,11 @@ def _write_log(path: Path, scene: Scene, traj, nav, config: SimConfig) -> np.nda
                 xw.write(SidescanPing(i, PAYLOAD_EPOCH + t, float(lon), float(lat), float(heading), altitude,
                                       float(-pos[0, 2]), SOUND_SPEED, port.astype(np.float32),
                                       starboard.astype(np.float32), config.sidescan.range, config.sidescan.range))
+            elif stream == "scan":
+                t0, tilt = traj.sweeps[i]
+                ping = scanner.sweep(float(t0), float(tilt), lambda ts: truth.interpolate(ts)[:2],
+                                     np.random.default_rng([config.seed, 10, i]))
+                w.write("/scanner/points", "sensor_msgs/msg/PointCloud2", t_rec, encode.point_cloud2(w, ping, timed=True))
             elif stream == "fls":
                 t = float(streams["fls"][i])
                 pos, quat, _ = truth.interpolate([t])
@@ -192,7 +204,7 @@ def _write_log(path: Path, scene: Scene, traj, nav, config: SimConfig) -> np.nda
                     suffix = "/image_raw/compressed" if compression else "/image_raw"
                     w.write(f"/stereo/{side}{suffix}", mtype, t_rec, msg)
                     w.write(f"/stereo/{side}/camera_info", "sensor_msgs/msg/CameraInfo", t_rec, encode.camera_info(w, t, cal))
-    times = np.unique(np.concatenate([nav.t, streams["sonar"], streams.get("image", np.zeros(0))]))
+    times = np.unique(np.concatenate([nav.t, streams["sonar"], streams.get("image", np.zeros(0)), streams.get("scan", np.zeros(0))]))
     return times
 
 

@@ -26,7 +26,7 @@ from auvpost.progress import progress
 from auvpost.surface.fusion import compare
 from auvpost.surface.mesh import filtered, height_colours, surface
 from auvpost.surface.points import Returns, collect
-from auvpost.surface.visibility import seen_by_sonar
+from auvpost.surface.visibility import seen_by_sensor
 
 STEP = "model"
 TRUTH_SPACING = 0.03  # m between the truth samples recall is measured on
@@ -58,7 +58,7 @@ def run(dive: DiveInput, ws: Workspace, config: Config, *, force: bool = False) 
         spacing = mc.spacing or config.map.resolution / 2
         with open_log(dive.log, config.ingest) as log:
             with progress("placing the returns", total=sonar_pings(log)) as advance:
-                returns = collect(log, config.map, spacing=spacing, box=box, advance=advance)
+                returns = collect(log, config.map, spacing=spacing, box=box, register=mc.register_sweeps, advance=advance)
             georef = log.georef
             pcd = filtered(returns, spacing, mc)
             mesh = surface(pcd, spacing, mc, box)
@@ -71,7 +71,10 @@ def run(dive: DiveInput, ws: Workspace, config: Config, *, force: bool = False) 
                  "object": mc.object, "box": None if box is None else [np.round(b, 3).tolist() for b in box],
                  "spacing_m": spacing, "returns": int(returns.stats.hits), "returns_in_region": int(returns.counts.sum()),
                  "points_thinned": int(len(returns.points)), "points_kept": int(len(pcd.points)),
-                 "pings": int(len(returns.ping_origins)), "triangles": int(len(mesh.triangles)), "texture_views": views,
+                 "pings": int(len(returns.footprints)),
+                 "registration": None if returns.registration is None else {
+                     "sweeps": len(returns.registration.corrections), "pairs": returns.registration.pairs,
+                     "shift_rms_m": round(returns.registration.shift_rms_m, 4)}, "triangles": int(len(mesh.triangles)), "texture_views": views,
                  "textured_share": textured}
         if "truth" in inputs:
             stats.update(_accuracy(mesh, returns, dive.truth, box, spacing))
@@ -116,7 +119,7 @@ def _accuracy(mesh, returns: Returns, truth: Path, box, spacing: float) -> dict:
     eval_box = box or true_objects_box(truth, 1.0) or (np.asarray(mesh.get_min_bound()), np.asarray(mesh.get_max_bound()))
     local = scene.crop(o3d.geometry.AxisAlignedBoundingBox(*eval_box))
     pts = meshes.sample(local, meshes.sample_count(local, TRUTH_SPACING))
-    seen = pts[seen_by_sonar(pts, scene, returns, fan_thickness=max(2 * spacing, 0.1))]
+    seen = pts[seen_by_sensor(pts, scene, returns, thickness=max(2 * spacing, 0.1))]
     refine = meshes.refine_registration(meshes.sample(mesh, ICP_SAMPLES), seen, max_distance=0.3)
     registered = o3d.geometry.TriangleMesh(mesh)
     registered.transform(refine)

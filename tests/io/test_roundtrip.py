@@ -16,6 +16,7 @@ SONAR_TOPICS = {
     "/mbes/old": "acoustic_msgs/msg/SonarDetections",
     "/mbes/scan": "sensor_msgs/msg/LaserScan",
     "/mbes/pc2": "sensor_msgs/msg/PointCloud2",
+    "/scanner/points": "sensor_msgs/msg/PointCloud2",  # with each point's time, as a laser scanner's sweep
     "/mbes/pc": "sensor_msgs/msg/PointCloud",
     "/mbes/image": "marine_acoustic_msgs/msg/ProjectedSonarImage",
     "/mbes/raw": "marine_acoustic_msgs/msg/RawSonarImage",
@@ -64,7 +65,7 @@ def _write(path, fmt, rng):
                                         "directions": np.stack([np.cos(ping.angles), np.sin(ping.angles), 0 * ping.angles], 1)})
                     msg = encode.laser_scan(w, flat)
                 elif mt.endswith("PointCloud2"):
-                    msg = encode.point_cloud2(w, ping)
+                    msg = encode.point_cloud2(w, ping, timed=topic == "/scanner/points")
                 elif mt.endswith("PointCloud"):
                     msg = encode.point_cloud(w, ping)
                 elif mt.endswith("RawSonarImage"):
@@ -119,7 +120,7 @@ def test_every_message_type_round_trips(tmp_path, fmt):
                 np.testing.assert_allclose(got.angles, want.angles, atol=1e-6)
             else:
                 np.testing.assert_allclose(got.directions[want.valid], want.directions[want.valid], atol=1e-6)
-            if topic in ("/mbes/detections", "/mbes/old"):
+            if topic in ("/mbes/detections", "/mbes/old", "/scanner/points"):
                 np.testing.assert_allclose(got.time_offsets[want.valid], want.time_offsets[want.valid], atol=1e-6)
                 np.testing.assert_allclose(got.intensities, want.intensities, atol=1e-4)
     with DiveLog(path) as log:

@@ -9,7 +9,7 @@ import pytest
 from auvpost.io.bag import DiveLog
 from auvpost.io.records import Role
 from auvpost.sim.config import SimConfig
-from tests.helpers import mbes_world_points, run_cli, scene_distance
+from tests.helpers import assert_clean_error, mbes_world_points, run_cli, scene_distance
 
 
 @pytest.mark.parametrize("message", ["laserscan", "pointcloud2"])
@@ -54,3 +54,12 @@ def test_external_mesh_is_placed_as_an_extra_object(tmp_path):
     assert len(scene.triangles) == len(plain.triangles) + len(mesh.triangles)
     missing = run_cli("simulate", "--out", tmp_path / "x", "--extra-mesh", tmp_path / "nope.ply")
     assert missing.exit_code == 2 and "does not exist" in missing.stderr
+
+
+def test_a_scan_mission_that_is_not_one_is_one_line(tmp_path):
+    missing = run_cli("simulate", "--out", tmp_path / "a", "--mission", tmp_path / "none.yaml")
+    assert_clean_error(missing, "cannot read the scan mission")
+    survey = tmp_path / "survey.yaml"
+    survey.write_text("format: auvpost-mission-1\nelements:\n- {motion: track, action: mbes_survey, path: [[0, 0, -5]]}\n")
+    assert_clean_error(run_cli("simulate", "--out", tmp_path / "b", "--mission", survey), "has no scan views")
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()

@@ -47,3 +47,25 @@ def test_no_range_topic_and_returns_without_a_pose_are_one_line(tmp_path):
     assert_clean_error(run_cli("model", silent, "--out", tmp_path / "a"), "no sonar topic")
     lost = write_survey_log(tmp_path / "lost.mcap", nav_times=np.arange(100.0, 110.0, 0.1))  # navigation after the pings
     assert_clean_error(run_cli("model", lost, "--out", tmp_path / "b"), "without navigation")
+
+
+def test_the_breakwater_scanning_dive_from_the_laser_scanner(mapped, tmp_path):
+    """plan scan's first views of a block on the survey's map, flown by the simulator with its laser scanner (a
+    dive of another seed than the survey's), then modelled from the scanner's sweeps alone."""
+    _, map_dir = mapped["breakwater"]
+    ws = map_dir.parent
+    short = tmp_path / "plan.yaml"
+    short.write_text(yaml.safe_dump({"plan": {"scan": {"max_views": 8}}}))
+    result = run_cli("plan", "scan", ws, "--object", "block_2", "--config", short)
+    assert result.exit_code == 0, result.stderr
+    dive = tmp_path / "scan"
+    result = run_cli("simulate", "--out", dive, "--scene", "breakwater", "--seed", "11", "--no-photo", "--no-survey",
+                     "--ping-rate", "2", "--mission", ws / "plan" / "scan_block_2" / "mission.yaml")
+    assert result.exit_code == 0, result.stderr
+    out = tmp_path / "ws"
+    result = run_cli("model", dive, "--out", out, "--object", "block_2", "--sonar-topic", "/scanner/points")
+    assert result.exit_code == 0, result.stderr
+    m = json.loads((out / "model" / "metrics.json").read_text())
+    assert m["fscore"]["0.05"] >= 0.85 and m["fscore"]["0.1"] >= 0.95, m
+    assert m["registration"] is None and m["pings"] == 8
+    assert m["truth_samples_seen"] > 100_000
