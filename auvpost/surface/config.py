@@ -12,8 +12,7 @@ class ModelConfig:
     object: str | None = None  # model this object (id in objects.yaml or a map detection) and crop to it; None: all
     region_margin: float = 1.0  # m around the object's box: returns kept, the model cropped
     spacing: float | None = None  # m: returns thinned to one per cube of this edge; None: the map's voxel / 2
-    register_sweeps: bool = False  # a 3D scanner's sweeps registered onto each other (navigation as the prior): off,
-    #                                 it helps on 10 sweeps and hurts on 40 of the breakwater dive (docs/model.md)
+    register_sweeps: bool = True  # a 3D scanner's sweeps registered onto each other (the navigation as the prior)
     outlier_neighbours: int = 16  # statistical outlier filter: a return whose mean distance to its neighbours is
     outlier_std: float = 2.5  # more than this many σ above the average is dropped (a stray echo, a fish)
     normal_radius: float | None = None  # m: normals fitted over this radius; None: 4 × spacing

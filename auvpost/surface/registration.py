@@ -17,6 +17,8 @@ from scipy.spatial.transform import Rotation
 
 NAV_SIGMA_M = 0.3  # m: σ of the navigation's error at a sweep (a USBL-aided INS), the prior of each correction
 NAV_SIGMA_RAD = np.deg2rad(0.05)  # its heading, pitch and roll error (a fibre-optic-gyro INS: hundredths of a degree)
+NAV_STEP_M = 0.005  # m: σ of the change of the navigation's error from one sweep to the next (tuned: docs/model.md)
+NAV_STEP_RAD = np.deg2rad(0.01)
 GATES = (0.6, 0.45, 0.3, 0.2, 0.15, 0.1, 0.1, 0.1)  # m: correspondence gates, one per iteration (first: past the nav's error)
 MIN_OVERLAP = 0.1  # share of a sweep's points within the first gate of another sweep for the pair to be used
 SAMPLES_PER_PAIR = 2000  # points of the source sweep per pair and iteration
@@ -43,6 +45,7 @@ def register_scans(scans: list[np.ndarray], spacing: float) -> Registration:
     pairs = _overlapping(points, GATES[0])
     sigma = max(spacing, 0.01)
     prior = np.diag([1 / NAV_SIGMA_RAD ** 2] * 3 + [1 / NAV_SIGMA_M ** 2] * 3)
+    relative = np.diag([1 / NAV_STEP_RAD ** 2] * 3 + [1 / NAV_STEP_M ** 2] * 3)
     rng = np.random.default_rng(0)
     samples = [rng.choice(len(p), min(len(p), SAMPLES_PER_PAIR), replace=False) for p in points]
     residual = float("nan")
@@ -56,6 +59,16 @@ def register_scans(scans: list[np.ndarray], spacing: float) -> Registration:
             state = np.concatenate([Rotation.from_matrix(rot[i]).as_rotvec(), trans[i]])
             h[6 * i:6 * i + 6, 6 * i:6 * i + 6] += prior
             g[6 * i:6 * i + 6] += prior @ state
+        for i in range(k - 1):  # consecutive sweeps: the navigation's error between them is small
+            d = np.concatenate([Rotation.from_matrix(rot[i]).as_rotvec() - Rotation.from_matrix(rot[i + 1]).as_rotvec(),
+                                trans[i] - trans[i + 1]])
+            a, b = slice(6 * i, 6 * i + 6), slice(6 * i + 6, 6 * i + 12)
+            h[a, a] += relative
+            h[b, b] += relative
+            h[a, b] -= relative
+            h[b, a] -= relative
+            g[a] += relative @ d
+            g[b] -= relative @ d
         residuals = []
         for i, j in pairs:
             src = placed[i][samples[i]]

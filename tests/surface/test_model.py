@@ -67,5 +67,5 @@ def test_the_breakwater_scanning_dive_from_the_laser_scanner(mapped, tmp_path):
     assert result.exit_code == 0, result.stderr
     m = json.loads((out / "model" / "metrics.json").read_text())
     assert m["fscore"]["0.05"] >= 0.85 and m["fscore"]["0.1"] >= 0.95, m
-    assert m["registration"] is None and m["pings"] == 8
+    assert m["registration"]["sweeps"] == 8 and m["registration"]["pairs"] >= 7
     assert m["truth_samples_seen"] > 100_000
