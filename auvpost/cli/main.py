@@ -283,18 +283,22 @@ def sidescan(
     out: Annotated[Path, typer.Option("--out", help="The workspace folder.")],
     resolution: Annotated[Optional[float], typer.Option(help="Mosaic cell, m (default 0.1).")] = None,
     crs: Annotated[Optional[str], typer.Option(help="The mosaic's projected CRS, e.g. EPSG:32619; default UTM.")] = None,
+    objects: Annotated[Optional[Path], typer.Option(help="objects.yaml to match the contacts to (default: the lines' folder's, if any).")] = None,
     force: ForceOpt = False,
     config: ConfigOpt = None,
 ) -> None:
-    """Side-scan waterfalls (slant-range corrected, normalised), a georeferenced mosaic and the contacts."""
+    """Side-scan waterfalls (slant-range corrected, normalised), a georeferenced mosaic and the contacts (matched
+    to the a-priori objects)."""
     from auvpost.config import load_config
     from auvpost.io.workspace import Workspace
     from auvpost.sidescan.action import run
 
     options = {k: v for k, v in {"mosaic_resolution": resolution, "crs": crs}.items() if v is not None}
-    cfg = load_config(dive_dir=source if source.is_dir() else None, config_file=config,
-                      overrides={"sidescan": options} if options else None)
-    result = run(source, Workspace(out), cfg, force=force)
+    folder = source if source.is_dir() else source.parent  # the dive's folder: its auvpost.yaml and objects.yaml
+    cfg = load_config(dive_dir=folder, config_file=config, overrides={"sidescan": options} if options else None)
+    if objects is None and (folder / "objects.yaml").exists():
+        objects = folder / "objects.yaml"
+    result = run(source, Workspace(out), cfg, objects=objects, force=force)
     typer.echo(f"{result.directory} ({_outcome(result)})")
 
 

@@ -28,7 +28,7 @@ from auvpost.report.errors import ReportError
 
 STEP = "report"
 STEPS = ("ingest", "map", "sidescan", "reference", "reconstruct", "plan/coverage")
-CONTACT_KEYS = ("id", "file", "ping", "channel", "sample", "x", "y", "lat", "lon", "height", "score", "looks")
+CONTACT_KEYS = ("id", "file", "ping", "channel", "sample", "x", "y", "lat", "lon", "height", "score", "looks", "matched_object")
 SNIPPET = (48, 3.0)  # a contact's snippet: pings either side, m of ground range either side
 AUDIT_KEYS = ("frames_total", "frames_with_model_in_view", "frames_referenced", "frames_referenced_by_tracking",
               "frames_ambiguous", "wrong_identifications", "frames_with_4_cps_visible", "referenced_share_of_those")

@@ -13,7 +13,8 @@ from scipy import ndimage
 from auvpost.config import Config, as_dict
 from auvpost.io.errors import IngestError
 from auvpost.io.exports import write_geotiff
-from auvpost.io.geo import Projection, utm_epsg
+from auvpost.io.geo import LocalGrid, Projection, utm_epsg
+from auvpost.io.objects import load_objects
 from auvpost.io.workspace import StepResult, Workspace, atomic_path, write_json
 from auvpost.io.xtf import XTF_SUFFIX, XtfFile
 from auvpost.progress import progress
@@ -119,11 +120,17 @@ def _along_spacing(x: np.ndarray, y: np.ndarray, geographic: bool) -> np.ndarray
     return np.where(good, d, np.median(d[good]) if good.any() else 0.1)
 
 
-def run(source: Path, workspace: Workspace, config: Config, *, force: bool = False) -> StepResult:
-    """Build WS/sidescan/ from a line or a folder of lines (skipped when they and the config are unchanged)."""
+def run(source: Path, workspace: Workspace, config: Config, *, objects: Path | None = None,
+        force: bool = False) -> StepResult:
+    """Build WS/sidescan/ from a line or a folder of lines (skipped when they and the config are unchanged); with
+    an object database, its objects matched to the contacts."""
     files = xtf_lines(source)
     sc = config.sidescan
-    cfg = {"ingest": {"returns": as_dict(config.ingest.returns)}, "sidescan": as_dict(sc)}
+    cfg = {"ingest": {"returns": as_dict(config.ingest.returns), "origin": config.ingest.origin}, "sidescan": as_dict(sc)}
+    models = load_objects(objects) if objects is not None else None
+    if models is not None and config.ingest.origin is None:
+        raise SidescanError(f"{objects} is in the dive's local frame, and nothing says where that frame lies",
+                            hint="declare its origin as ingest.origin: [lon, lat] in the dive's auvpost.yaml")
 
     def build(out: Path) -> None:
         lines = []
@@ -158,6 +165,9 @@ def run(source: Path, workspace: Workspace, config: Config, *, force: bool = Fal
             for c in line.contacts:
                 contacts.append(_contact_record(len(contacts) + 1, line, c, projection))
         contacts = merge_contacts(contacts, sc.merge)
+        if models is not None:
+            grid = LocalGrid(*config.ingest.origin, crs=projection.crs.to_string())
+            match_objects(contacts, models, grid.origin)
         write_geotiff(out / "mosaic.tif", mosaic.values, x0=mosaic.x0, y0=mosaic.y0, resolution=mosaic.resolution,
                       description="side-scan backscatter over the line's seabed level (normalised)", crs=projection.crs)
         write_json(out / "contacts.json", contacts)
@@ -166,9 +176,34 @@ def run(source: Path, workspace: Workspace, config: Config, *, force: bool = Fal
             "mosaic": {"x0": mosaic.x0, "y0": mosaic.y0, "resolution": mosaic.resolution,
                        "shape": list(mosaic.values.shape), "cells_filled": int(np.isfinite(mosaic.values).sum())},
             "contacts": len(contacts),
+            "matched": None if models is None else {m.id: next((c["id"] for c in contacts if c["matched_object"] == m.id), None)
+                                                    for m in models},
         })
 
-    return workspace.run_step(STEP, inputs={f.name: f for f in files}, config=cfg, build=build, force=force)
+    inputs = {f.name: f for f in files} | ({"objects": objects} if objects is not None else {})
+    return workspace.run_step(STEP, inputs=inputs, config=cfg, build=build, force=force)
+
+
+def match_objects(contacts: list[dict], models: list, origin: np.ndarray) -> None:
+    """Each a-priori object to the nearest contact within its gate — 3 σ of its position plus its reach (its CPs'
+    farthest from its origin: a contact is the object's face towards the sonar, not its centre) — nearest pairs
+    first, one contact per object; sets `matched_object` and `object_distance` (m) on the matched contacts.
+    origin: the projected coordinates of the database's local frame origin."""
+    pairs = []
+    for m in models:
+        reach = max((float(np.hypot(*p[:2])) for cps in m.cp_sets.values() for p in cps.values()), default=0.0)
+        gate = 3.0 * m.position_sigma + reach
+        for k, c in enumerate(contacts):
+            d = float(np.hypot(c["x"] - origin[0] - m.position[0], c["y"] - origin[1] - m.position[1]))
+            if d <= gate:
+                pairs.append((d, m.id, k))
+    objects_done, contacts_done = set(), set()
+    for d, oid, k in sorted(pairs):
+        if oid in objects_done or k in contacts_done:
+            continue
+        contacts[k]["matched_object"], contacts[k]["object_distance"] = oid, round(d, 3)
+        objects_done.add(oid)
+        contacts_done.add(k)
 
 
 def _add_line(mosaic: Mosaic, line: Line, nadir: float) -> None:

@@ -13,7 +13,7 @@ from auvpost.geometry import quat_to_matrix
 from auvpost.io.geo import Projection
 from auvpost.io.xtf import XtfFile
 from auvpost.sim.dive import PAYLOAD_EPOCH
-from tests.helpers import run_cli
+from tests.helpers import assert_clean_error, run_cli
 
 
 @pytest.fixture(scope="module")
@@ -70,3 +70,19 @@ def test_the_mosaic_lies_in_the_scenes_crs_over_its_objects(flat_survey):
     assert summary["crs"] == geo["crs"] and summary["lines"][0]["fixes"] == summary["lines"][0]["pings"]
     # the bottom track follows the true altitude (7 m over the flat scene), within the beam's first-return offset
     assert abs(summary["lines"][0]["altitude_m"]["median"] - summary["lines"][0]["logged_altitude_median_m"]) < 1.0
+
+
+def test_the_contact_is_matched_to_the_database_object(flat_survey, tmp_path):
+    dive, products = flat_survey
+    (contact,) = json.loads((products / "contacts.json").read_text())
+    assert contact["matched_object"] == "slab_1"  # the dive folder's objects.yaml, placed by its auvpost.yaml
+    geo = json.loads((dive / "truth" / "georef.json").read_text())
+    slab = json.loads((dive / "truth" / "objects.json").read_text())["objects"][0]
+    true = np.array(slab["centroid"][:2]) + [geo["origin_easting"], geo["origin_northing"]]
+    assert np.hypot(contact["x"] - true[0], contact["y"] - true[1]) < 1.0
+    assert json.loads((products / "summary.json").read_text())["matched"] == {"slab_1": contact["id"]}
+    # a database in a local frame nothing places on the Earth cannot be matched: one line
+    line = tmp_path / "line.xtf"
+    line.write_bytes((dive / "sidescan.xtf").read_bytes())
+    result = run_cli("sidescan", line, "--out", tmp_path / "ws", "--objects", dive / "objects.yaml")
+    assert_clean_error(result, "nothing says where that frame lies")
