@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import yaml
 from PIL import Image
 from scipy import ndimage
 
@@ -15,7 +16,7 @@ from auvpost.io.errors import IngestError
 from auvpost.io.exports import write_geotiff
 from auvpost.io.geo import LocalGrid, Projection, utm_epsg
 from auvpost.io.objects import load_objects
-from auvpost.io.workspace import StepResult, Workspace, atomic_path, write_json
+from auvpost.io.workspace import StepResult, Workspace, atomic_path, write_json, write_text
 from auvpost.io.xtf import XTF_SUFFIX, XtfFile
 from auvpost.progress import progress
 from auvpost.sidescan.contacts import Contact, find_contacts
@@ -50,6 +51,7 @@ class Line:
     heading: np.ndarray
     altitude: np.ndarray  # m, bottom track
     logged_altitude: np.ndarray
+    depth: np.ndarray  # m, the sensor's below the surface
     spacing: float  # m of slant range per sample
     cell: float  # m per ground bin
     norm: np.ndarray  # (pings, 2, bins)
@@ -80,8 +82,8 @@ def process_line(path: Path, config: Config) -> Line:
     heading = _smoothed_heading(np.array([p.heading for p in pings]))
     along = _along_spacing(x, y, geographic)
     contacts = find_contacts(norm, altitude, cell, along, sc, SIDES)
-    return Line(path, x, y, heading, altitude, np.array([p.altitude for p in pings]), spacing, cell, norm,
-                geographic, contacts)
+    return Line(path, x, y, heading, altitude, np.array([p.altitude for p in pings]),
+                np.array([p.depth for p in pings]), spacing, cell, norm, geographic, contacts)
 
 
 def _interpolated_fixes(t: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -165,9 +167,11 @@ def run(source: Path, workspace: Workspace, config: Config, *, objects: Path | N
             for c in line.contacts:
                 contacts.append(_contact_record(len(contacts) + 1, line, c, projection))
         contacts = merge_contacts(contacts, sc.merge)
+        grid = LocalGrid(*config.ingest.origin, crs=projection.crs.to_string()) if config.ingest.origin else None
         if models is not None:
-            grid = LocalGrid(*config.ingest.origin, crs=projection.crs.to_string())
             match_objects(contacts, models, grid.origin)
+        if grid is not None:  # the contacts as an object database in the dive's frame: a-priori positions for map, plan
+            write_text(out / "objects.yaml", yaml.safe_dump(contact_objects(contacts, grid.origin), sort_keys=False))
         write_geotiff(out / "mosaic.tif", mosaic.values, x0=mosaic.x0, y0=mosaic.y0, resolution=mosaic.resolution,
                       description="side-scan backscatter over the line's seabed level (normalised)", crs=projection.crs)
         write_json(out / "contacts.json", contacts)
@@ -182,6 +186,23 @@ def run(source: Path, workspace: Workspace, config: Config, *, objects: Path | N
 
     inputs = {f.name: f for f in files} | ({"objects": objects} if objects is not None else {})
     return workspace.run_step(STEP, inputs=inputs, config=cfg, build=build, force=force)
+
+
+def contact_objects(contacts: list[dict], origin: np.ndarray) -> dict:
+    """An objects.yaml (docs/objects.md) of the contacts in the local frame whose origin has the projected
+    coordinates `origin`: each on the seabed under its ping (the sensor's depth plus its altitude), raised by half
+    its height; its position σ half its along-track extent, at least 1 m (a contact is the face towards the
+    sonar, the object's centre lies behind it); its heading unknown."""
+    items = []
+    for c in contacts:
+        items.append({
+            "id": c["id"], "type": "sidescan_contact",
+            "position": [round(c["x"] - float(origin[0]), 3), round(c["y"] - float(origin[1]), 3),
+                         round(-c["seabed_depth"] + c["height"] / 2, 3)],
+            "position_sigma": round(max(1.0, c["along_track"] / 2), 3), "depth_sigma": round(max(0.5, c["height"] / 2), 3),
+            "yaw_sigma_deg": 180.0, **({"matched_object": c["matched_object"]} if c["matched_object"] else {}),
+        })
+    return {"frame": "map", "objects": items}
 
 
 def match_objects(contacts: list[dict], models: list, origin: np.ndarray) -> None:
@@ -236,12 +257,15 @@ def _contact_record(number: int, line: Line, c: Contact, projection: Projection)
     cx, cy = float(px.ravel()[0]), float(py.ravel()[0])
     lon, lat = projection.to_geographic(cx, cy)
     slant = np.hypot(c.ground_range, line.altitude[k])
+    logged = line.logged_altitude[k]
+    seabed = line.depth[k] + (logged if np.isfinite(logged) and logged > 0 else line.altitude[k])
     return {
         "id": f"contact_{number}", "file": line.path.name, "ping": int(k), "channel": c.side,
         "sample": int(np.clip(np.floor(slant / line.spacing), 0, None)), "x": round(cx, 3), "y": round(cy, 3),
         "lat": round(float(lat), 8), "lon": round(float(lon), 8), "height": round(c.height, 3),
         "ground_range": round(c.ground_range, 3), "shadow_length": round(c.shadow_length, 3),
-        "along_track": round(c.along, 3), "score": round(c.score, 4), "matched_object": None,
+        "along_track": round(c.along, 3), "seabed_depth": round(float(seabed), 3), "score": round(c.score, 4),
+        "matched_object": None,
     }
 
 

@@ -86,3 +86,18 @@ def test_the_contact_is_matched_to_the_database_object(flat_survey, tmp_path):
     line.write_bytes((dive / "sidescan.xtf").read_bytes())
     result = run_cli("sidescan", line, "--out", tmp_path / "ws", "--objects", dive / "objects.yaml")
     assert_clean_error(result, "nothing says where that frame lies")
+
+
+def test_the_contacts_are_a_priori_objects_for_the_map(flat_survey, tmp_path):
+    """WS/sidescan/objects.yaml: the contacts in the dive's frame, which the map's detections are matched to."""
+    from auvpost.io.objects import load_objects
+
+    dive, products = flat_survey
+    (model,) = load_objects(products / "objects.yaml")
+    slab = json.loads((dive / "truth" / "objects.json").read_text())["objects"][0]
+    assert np.hypot(*(model.position[:2] - slab["centroid"][:2])) < 1.0
+    assert abs(model.position[2] - slab["centroid"][2]) < 2 * model.depth_sigma
+    result = run_cli("map", dive, "--out", tmp_path, "--objects", products / "objects.yaml")
+    assert result.exit_code == 0, result.stderr
+    (detection,) = json.loads((tmp_path / "map" / "detections.json").read_text())["detections"]
+    assert detection["matched_object"] == model.id
