@@ -8,9 +8,9 @@ from enum import IntEnum
 from pathlib import Path
 
 import numpy as np
-import yaml
 from scipy.ndimage import gaussian_filter1d
 
+from auvpost.errors import read_yaml
 from auvpost.geometry import matrix_to_quat
 from auvpost.sim.config import ScannerSimConfig, SceneKind, SimConfig
 from auvpost.sim.errors import SimulationError
@@ -53,10 +53,7 @@ class ScanView:
 def scan_views(path: Path) -> list[ScanView]:
     """The views of a scan mission file (docs/mission.md: elements with action `scan` and a view_direction)."""
     hint = "give the mission.yaml that `auvpost plan scan` wrote"
-    try:
-        data = yaml.safe_load(Path(path).read_text())
-    except (OSError, yaml.YAMLError) as err:
-        raise SimulationError(f"cannot read the scan mission {path}: {err}", hint=hint) from None
+    data = read_yaml(Path(path), what="the scan mission", error=SimulationError, hint=hint)
     if not isinstance(data, dict) or data.get("format") != MISSION_FORMAT or not isinstance(data.get("elements"), list):
         raise SimulationError(f"{path} is not an auvpost mission ({MISSION_FORMAT})", hint=hint)
     views = []

@@ -2,9 +2,11 @@
 other. The navigation's error changes between sweeps (a USBL-aided solution wanders by decimetres over minutes),
 so a face seen from two views lands twice. One rigid correction per sweep is solved for jointly: point-to-plane
 residuals between every pair of overlapping sweeps (robust Cauchy weights, correspondences re-found as the gate
-narrows), and the navigation as the prior of each correction. Along a direction no overlap constrains (two
-sweeps of one flat face slide freely along it) the prior keeps the navigation's placement, which pairwise ICP
-would not: the model stays in the navigation's frame, and only what the overlaps measure moves it."""
+narrows), and the navigation as the prior twice over: each correction near zero (the model stays in the
+navigation's frame) and consecutive sweeps' corrections near each other (the navigation's error changes slowly).
+Along a direction no overlap constrains (two sweeps of one flat face slide freely along it) the priors keep the
+navigation's placement, which pairwise ICP would not; without the second, sweeps that see mostly a gently sloping
+seabed slide along it by decimetres on centimetre biases."""
 
 from __future__ import annotations
 
@@ -55,13 +57,12 @@ def register_scans(scans: list[np.ndarray], spacing: float) -> Registration:
         trees = [cKDTree(p) for p in placed]
         h = np.zeros((6 * k, 6 * k))
         g = np.zeros(6 * k)
+        state = np.hstack([Rotation.from_matrix(np.array(rot)).as_rotvec(), np.array(trans)])  # (k, 6)
         for i in range(k):
-            state = np.concatenate([Rotation.from_matrix(rot[i]).as_rotvec(), trans[i]])
             h[6 * i:6 * i + 6, 6 * i:6 * i + 6] += prior
-            g[6 * i:6 * i + 6] += prior @ state
+            g[6 * i:6 * i + 6] += prior @ state[i]
         for i in range(k - 1):  # consecutive sweeps: the navigation's error between them is small
-            d = np.concatenate([Rotation.from_matrix(rot[i]).as_rotvec() - Rotation.from_matrix(rot[i + 1]).as_rotvec(),
-                                trans[i] - trans[i + 1]])
+            d = state[i] - state[i + 1]
             a, b = slice(6 * i, 6 * i + 6), slice(6 * i + 6, 6 * i + 12)
             h[a, a] += relative
             h[b, b] += relative

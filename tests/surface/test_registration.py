@@ -17,6 +17,7 @@ def _sweeps(rng: np.random.Generator, offsets: np.ndarray) -> tuple[list[np.ndar
     b = o3d.geometry.TriangleMesh.create_box(4.0, 4.0, 2.0).translate((-2.0, -2.0, 0.0))
     b.rotate(Rotation.from_euler("z", 40, degrees=True).as_matrix(), center=(0.0, 0.0, 0.0)).translate((3.0, 0.0, 0.0))
     ground = o3d.geometry.TriangleMesh.create_box(24.0, 24.0, 0.01).translate((-12.0, -12.0, -0.01))
+    o3d.utility.random.seed(0)  # the same samples every run
     pcd = (a + b + ground).sample_points_uniformly(300_000, use_triangle_normal=True)
     pts, normals = np.asarray(pcd.points), np.asarray(pcd.normals)
     true, displaced = [], []
