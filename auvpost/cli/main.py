@@ -146,6 +146,14 @@ def info(
     for t in summary["topics"]:
         table.add_row(t["topic"], t["type"], str(t["count"]), f"{t['rate_hz']:.2f}", t["role"])
     console.print(table)
+    for t in summary["topics"]:
+        if "sidescan" in t:
+            sss = t["sidescan"]
+            freq = ", ".join(f"{f:g}" for f in sss["frequencies_khz"]) or "unknown"
+            console.print(f"side-scan {t['topic']}: {t['count']} pings, {freq} kHz", highlight=False)
+            for c in sss["channels"]:
+                console.print(f"  {c['side']}: {'/'.join(map(str, c['samples_per_ping']))} samples per ping, slant "
+                              f"range {'/'.join(f'{r:g}' for r in c['slant_ranges_m'])} m", highlight=False)
     if not summary["roles"]:
         return
     roles = Table("role", "stamp − record offset (mean ± std, s)", "largest gap s", "non-monotonic")

@@ -7,7 +7,7 @@ import logging
 import re
 from collections import deque
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import cv2
@@ -15,11 +15,12 @@ import numpy as np
 from rosbags.highlevel import AnyReader
 from rosbags.image import ImageError
 
+from auvpost.geometry import quat_to_matrix
 from auvpost.io import custom, decode
 from auvpost.io.errors import IngestError
 from auvpost.io.msgs import typestore
 from auvpost.io.nav import GapPolicy, NavTrack
-from auvpost.io.records import CameraCalibration, NavSample, Role, SonarPing, StereoFrame, TopicInfo
+from auvpost.io.records import CameraCalibration, NavSample, Role, SidescanPing, SonarPing, StereoFrame, TopicInfo
 from auvpost.io.tf import TfTree
 
 log = logging.getLogger("auvpost")
@@ -129,8 +130,9 @@ def _assign_roles(conns: Sequence, selection: TopicSelection, declared: dict[str
     if selection.nav is None and nav_candidates:
         ranked = sorted(nav_candidates, key=lambda n: (bool(_AUX_HINT.search(n)), n))
         roles[ranked[0]] = Role.NAVIGATION
-    overrides = {topic: Role.SONAR if spec.kind is custom.CustomKind.PROFILE else Role.NAVIGATION
-                 for topic, spec in declared.items()}
+    kind_role = {custom.CustomKind.PROFILE: Role.SONAR, custom.CustomKind.NAV: Role.NAVIGATION,
+                 custom.CustomKind.SIDESCAN: Role.SIDESCAN}
+    overrides = {topic: kind_role[spec.kind] for topic, spec in declared.items()}
     overrides.update({
         selection.nav: Role.NAVIGATION, selection.sonar: Role.SONAR,
         selection.left: Role.STEREO_LEFT, selection.right: Role.STEREO_RIGHT,
@@ -232,6 +234,10 @@ class DiveLog:
         if required:
             flag = {Role.NAVIGATION: "--nav-topic", Role.SONAR: "--sonar-topic", Role.STEREO_LEFT: "--left-topic",
                     Role.STEREO_RIGHT: "--right-topic"}.get(role, "the config")
+            if role is Role.SIDESCAN:
+                raise IngestError(f"no side-scan topic declared for {self.path}",
+                                  hint="declare it in ingest.custom with kind: sidescan (port, starboard, range; "
+                                       "docs/sidescan.md); `auvpost info` suggests the entry")
             unknown = [t for t, r in sorted(self.roles.items()) if r is Role.OTHER and self.msgtype(t) not in typestore().fielddefs]
             hint = f"name it with {flag}"
             if unknown and role in (Role.SONAR, Role.NAVIGATION):
@@ -310,6 +316,40 @@ class DiveLog:
                     ping = decode.sonar(msg, mtype, convention=opts.sonar_convention, max_range=opts.sonar_max_range,
                                         detector=opts.returns, cloud=opts.clouds.get(topic, decode.CloudReading.AUTO))
             yield ping
+
+    def sidescan(self) -> Iterator[SidescanPing]:
+        """The declared side-scan topic's pings, each placed by the navigation at its stamp (the transducer's lever
+        arm from TF where the tree has its frame) in longitude / latitude with its true heading, as a payload's own
+        file has them; no fix (NaN) outside the navigation. Needs the log's frame on the Earth (georef)."""
+        topic = self.topic_for(Role.SIDESCAN)
+        spec = self.declared[topic]
+        grid = self.georef
+        if grid is None:
+            raise IngestError(f"{self.path}: nothing places the log's world frame on the Earth, so its side-scan "
+                              "cannot be mosaicked", hint="declare ingest.origin: [lon, lat] in the dive's auvpost.yaml")
+        track = self.nav_track()
+        tree, lever = self.tf_tree(), {}
+        for i, (_, _, ts, msg) in enumerate(self.messages([topic])):
+            with _malformed(topic, ts):
+                ping = custom.sidescan(msg, spec, i)
+                frame = spec.frame_id or msg.header.frame_id
+            if frame not in lever:
+                try:
+                    lever[frame] = tree.lookup(self.options.body_frame, frame)[:3, 3]
+                except IngestError:
+                    log.warning("side-scan frame %s has no transform to %s: placed at the body origin", frame,
+                                self.options.body_frame)
+                    lever[frame] = np.zeros(3)
+            pos, quat, ok = track.interpolate(np.array([ping.t]), policy=GapPolicy.SKIP)
+            if not ok[0]:
+                yield ping
+                continue
+            r = quat_to_matrix(quat[0])
+            p = pos[0] + r @ lever[frame]
+            e, n = grid.origin[0] + p[0], grid.origin[1] + p[1]
+            lon, lat = grid.to_geographic(e, n)
+            heading = grid.true_heading(e, n, np.rad2deg(np.arctan2(r[0, 0], r[1, 0])))
+            yield replace(ping, x=float(lon), y=float(lat), heading=float(heading) % 360.0, depth=float(-p[2]))
 
     @property
     def georef(self):

@@ -3,7 +3,8 @@ field paths, decoded through the definitions embedded in the log — no ROS inst
 
 A ``profile`` is one scan line of a mechanical scanning sonar: the head's angle about the sensor frame's z axis
 and the intensities of its range bins, from the head out. A ``nav`` topic gives the vehicle's position and
-orientation. For a type auvpost does not know, ``suggest`` proposes the mapping `auvpost info` prints.
+orientation. A ``sidescan`` topic is one side-scan ping: the port and starboard channels' samples and their slant
+range. For a type auvpost does not know, ``suggest`` proposes the mapping `auvpost info` prints.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 from auvpost.errors import ConfigError
 from auvpost.io.decode import ReturnDetector, first_returns, stamp
 from auvpost.io.errors import IngestError
-from auvpost.io.records import NavSample, SonarPing
+from auvpost.io.records import NavSample, SidescanPing, SonarPing
 
 _NAME, _BASE, _ARRAY, _SEQUENCE = 2, 1, 3, 4  # rosbags' Nodetype values in a type store's fielddefs
 _NUMERIC = {"bool", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64", "float32", "float64",
@@ -26,6 +27,12 @@ _NUMERIC = {"bool", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int6
 class CustomKind(StrEnum):
     PROFILE = "profile"  # a scanning sonar's scan line: a head angle and its bins' intensities
     NAV = "nav"  # the vehicle's pose: a position and an orientation
+    SIDESCAN = "sidescan"  # a side-scan ping: port and starboard samples over a slant range
+
+
+class SampleOrder(StrEnum):
+    NADIR_OUT = "nadir_out"  # the first sample nearest the vehicle
+    FAR_IN = "far_in"  # the first sample at the far range (as XTF stores the port channel)
 
 
 class AngleUnit(StrEnum):
@@ -35,6 +42,12 @@ class AngleUnit(StrEnum):
 
 
 _TURN = {AngleUnit.RAD: 2 * np.pi, AngleUnit.DEG: 360.0, AngleUnit.GRAD: 400.0}
+
+
+_PATH_OPTIONS = {CustomKind.PROFILE: ("angle", "intensities", "range", "bin_size"),
+                 CustomKind.NAV: ("position", "orientation"),
+                 CustomKind.SIDESCAN: ("port", "starboard", "range", "bin_size", "sample_interval", "sound_speed",
+                                       "altitude", "frequency")}
 
 
 @dataclass(frozen=True)
@@ -51,11 +64,17 @@ class CustomTopic:
     frame_id: str | None = None  # the sensor's (or the navigation's world) frame; None: header.frame_id
     position: str | None = None  # nav: a field with x, y, z (m, the world frame)
     orientation: str | None = None  # nav: a quaternion field with x, y, z, w (body → world)
+    port: str | None = None  # sidescan: the port channel's samples
+    starboard: str | None = None  # sidescan: the starboard channel's samples
+    port_order: SampleOrder = SampleOrder.NADIR_OUT  # sidescan: how the port samples run (starboard: nadir out)
+    sample_interval: str | float | None = None  # sidescan: s per sample (instead of range, bin_size), with sound_speed
+    sound_speed: str | float = 1500.0  # sidescan: m/s, for sample_interval (two-way: a sample is c · dt / 2 of range)
+    altitude: str | None = None  # sidescan: m above the seabed, where the driver logs it
+    frequency: str | float | None = None  # sidescan: kHz, for `auvpost info`
 
     def paths(self) -> dict[str, str]:
         """The declared options that are field paths, by option name."""
-        names = ("angle", "intensities", "range", "bin_size") if self.kind is CustomKind.PROFILE else ("position", "orientation")
-        return {n: v for n in names if isinstance(v := getattr(self, n), str)}
+        return {n: v for n in _PATH_OPTIONS[self.kind] if isinstance(v := getattr(self, n), str)}
 
 
 def fields(fielddefs: dict, msgtype: str, prefix: str = "") -> list[tuple[str, str]]:
@@ -95,10 +114,13 @@ def _field_type(fielddefs: dict, msgtype: str, path: str) -> str | None:
 def check(spec: CustomTopic, msgtype: str, fielddefs: dict) -> None:
     """The declaration is complete, and every declared field path exists in the topic's type and is of the kind it
     is used as."""
-    need = {CustomKind.PROFILE: ("angle", "intensities"), CustomKind.NAV: ("position", "orientation")}[spec.kind]
+    need = {CustomKind.PROFILE: ("angle", "intensities"), CustomKind.NAV: ("position", "orientation"),
+            CustomKind.SIDESCAN: ("port", "starboard")}[spec.kind]
     missing = [name for name in need if getattr(spec, name) is None]
     if spec.kind is CustomKind.PROFILE and spec.range is None and spec.bin_size is None:
         missing.append("range or bin_size")
+    if spec.kind is CustomKind.SIDESCAN and spec.range is None and spec.bin_size is None and spec.sample_interval is None:
+        missing.append("range, bin_size or sample_interval")
     if missing:
         raise ConfigError(f"ingest.custom: topic {spec.topic} ({spec.kind.value}) needs {', '.join(missing)}")
     for option, path in spec.paths().items():
@@ -107,13 +129,14 @@ def check(spec: CustomTopic, msgtype: str, fielddefs: dict) -> None:
             raise IngestError(f"ingest.custom: topic {spec.topic} ({msgtype}) has no field '{path}' (its {option})",
                               hint=f"its fields are: {', '.join(p for p, _ in fields(fielddefs, msgtype))}")
         scalar = typ in _NUMERIC
-        wanted = {"intensities": typ.endswith("]") and typ.split("[")[0] in _NUMERIC,
+        array = typ.endswith("]") and typ.split("[")[0] in _NUMERIC
+        wanted = {"intensities": array, "port": array, "starboard": array,
                   "position": not scalar and not typ.endswith("]"),
                   "orientation": not scalar and not typ.endswith("]")}.get(option, scalar)
         if not wanted:
             raise IngestError(f"ingest.custom: topic {spec.topic}: field '{path}' is {typ}, which cannot be its {option}",
-                              hint="intensities need a numeric array, angle, range and bin_size a number, "
-                                   "position and orientation a message with x, y, z (, w)")
+                              hint="intensities, port and starboard need a numeric array, the other options a "
+                                   "number, position and orientation a message with x, y, z (, w)")
 
 
 def value_at(msg: object, path: str) -> object:
@@ -123,7 +146,8 @@ def value_at(msg: object, path: str) -> object:
     return msg
 
 
-def _number(msg: object, value: str | float) -> float:
+def number(msg: object, value: str | float) -> float:
+    """A declared option's value: its field's, or the number itself."""
     return float(value_at(msg, value)) if isinstance(value, str) else float(value)
 
 
@@ -137,11 +161,11 @@ def profile(msg: object, spec: CustomTopic, detector: ReturnDetector, *, max_ran
     if not np.isfinite(inten).all():
         raise ValueError(f"a scan line with NaN or infinite intensities (field '{spec.intensities}')")
     turn = _TURN[spec.angle_unit]
-    angle = _number(msg, spec.angle)
+    angle = number(msg, spec.angle)
     if not (np.isfinite(angle) and -turn <= angle <= turn):
         raise ValueError(f"head angle {angle} {spec.angle_unit.value} (field '{spec.angle}') is out of range "
                          f"(±{turn:g} {spec.angle_unit.value}); check ingest.custom's angle_unit")
-    size = _number(msg, spec.bin_size) if spec.bin_size is not None else _number(msg, spec.range) / n
+    size = number(msg, spec.bin_size) if spec.bin_size is not None else number(msg, spec.range) / n
     if not (np.isfinite(size) and size > 0):
         raise ValueError(f"a scan line with bins of {size} m (from '{spec.bin_size or spec.range}')")
     bins = (np.arange(n) + 0.5) * size
@@ -152,6 +176,40 @@ def profile(msg: object, spec: CustomTopic, detector: ReturnDetector, *, max_ran
                      directions=np.array([[np.cos(a), np.sin(a), 0.0]]), ranges=ranges, intensities=i,
                      valid=np.isfinite(ranges), angles=np.array([a]), time_offsets=np.zeros(1),
                      max_range=float(min(max_range, n * size)), profiles=True)
+
+
+def _samples(msg: object, path: str, side: str) -> np.ndarray:
+    values = np.asarray(value_at(msg, path), np.float32).ravel()
+    if values.size == 0:
+        raise ValueError(f"a side-scan ping with no samples on its {side} channel (field '{path}')")
+    if not np.isfinite(values).all():
+        raise ValueError(f"a side-scan ping with NaN or infinite samples on its {side} channel (field '{path}')")
+    return values
+
+
+def sidescan(msg: object, spec: CustomTopic, index: int) -> SidescanPing:
+    """One declared side-scan ping → a SidescanPing, both channels from nadir out; its fix, heading and depth NaN
+    (the log's navigation places it), its altitude the declared field's, else NaN."""
+    port = _samples(msg, spec.port, "port")
+    starboard = _samples(msg, spec.starboard, "starboard")
+    if spec.port_order is SampleOrder.FAR_IN:
+        port = port[::-1].copy()
+    c = number(msg, spec.sound_speed)
+    reaches = []
+    for n in (len(port), len(starboard)):
+        if spec.range is not None:
+            reach = number(msg, spec.range)
+        elif spec.bin_size is not None:
+            reach = number(msg, spec.bin_size) * n
+        else:
+            reach = number(msg, spec.sample_interval) * c / 2 * n
+        if not (np.isfinite(reach) and reach > 0):
+            raise ValueError(f"a side-scan ping whose slant range is {reach} m "
+                             f"(from '{spec.range or spec.bin_size or spec.sample_interval}')")
+        reaches.append(float(reach))
+    altitude = number(msg, spec.altitude) if spec.altitude is not None else float("nan")
+    nan = float("nan")
+    return SidescanPing(index, stamp(msg), nan, nan, nan, altitude, nan, c, port, starboard, *reaches)
 
 
 def navigation(msg: object, spec: CustomTopic) -> NavSample:
@@ -171,11 +229,21 @@ _BIN_WORDS = ("bin_size", "resolution", "step_size", "sample_size")
 
 
 def suggest(topic: str, leaves: list[tuple[str, str]]) -> dict | None:
-    """The ingest.custom entry a type's fields suggest (an angle and a numeric array: a profile; a position and
-    an orientation: nav), or None."""
+    """The ingest.custom entry a type's fields suggest (port and starboard arrays: a side-scan; an angle and a
+    numeric array: a profile; a position and an orientation: nav), or None."""
     def first(pred) -> str | None:
         return next((p for p, t in leaves if pred(p.rsplit(".", 1)[-1].lower(), t)), None)
 
+    port = first(lambda n, t: t.endswith("]") and t.split("[")[0] in _NUMERIC and "port" in n)
+    starboard = first(lambda n, t: t.endswith("]") and t.split("[")[0] in _NUMERIC and ("starboard" in n or "stbd" in n))
+    if port and starboard:
+        entry = {"topic": topic, "kind": "sidescan", "port": port, "starboard": starboard}
+        rng = first(lambda n, t: t in _NUMERIC and any(w in n for w in _RANGE_WORDS))
+        speed = first(lambda n, t: t in _NUMERIC and "sound" in n)
+        entry["range"] = rng
+        if speed:
+            entry["sound_speed"] = speed
+        return entry
     angle = first(lambda n, t: t in _NUMERIC and any(w in n for w in _ANGLE_WORDS))
     data = first(lambda n, t: t.endswith("]") and t.split("[")[0] in _NUMERIC)
     if angle and data:

@@ -1,4 +1,5 @@
-"""What is in a dive log: topics, types, counts, rates, roles, and the timing health of each role."""
+"""What is in a dive log: topics, types, counts, rates, roles, the timing health of each role, and a declared
+side-scan's channels."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import numpy as np
 
 from auvpost.io import custom
 from auvpost.io.decode import TF_TYPE
+from auvpost.io.errors import IngestError
 from auvpost.io.msgs import typestore
 from auvpost.io.records import Role
 
@@ -86,6 +88,35 @@ def _angle_unit(span: tuple[float, float]) -> custom.AngleUnit:
     return custom.AngleUnit.DEG if extent > 2 * np.pi + 1e-6 else custom.AngleUnit.RAD
 
 
+class _SidescanSeen:
+    """What the first SAMPLED pings of a declared side-scan topic show: samples per ping and slant range per
+    channel, the frequencies."""
+
+    def __init__(self, spec: custom.CustomTopic) -> None:
+        self.spec, self.seen = spec, 0
+        self.samples = {"port": set(), "starboard": set()}
+        self.ranges = {"port": set(), "starboard": set()}
+        self.frequencies: set[float] = set()
+
+    def observe(self, msg: object) -> None:
+        try:
+            ping = custom.sidescan(msg, self.spec, self.seen)
+        except (ValueError, AttributeError, TypeError) as err:
+            raise IngestError(f"topic {self.spec.topic}: ping {self.seen} is malformed: {err}",
+                              hint="check its ingest.custom declaration against `auvpost info --json`") from None
+        self.seen += 1
+        for side, values, reach in (("port", ping.port, ping.port_range), ("starboard", ping.starboard, ping.starboard_range)):
+            self.samples[side].add(len(values))
+            self.ranges[side].add(round(reach, 3))
+        if self.spec.frequency is not None:
+            self.frequencies.add(round(custom.number(msg, self.spec.frequency), 3))
+
+    def summary(self) -> dict:
+        return {"channels": [{"side": side, "samples_per_ping": sorted(self.samples[side]),
+                              "slant_ranges_m": sorted(self.ranges[side])} for side in ("port", "starboard")],
+                "frequencies_khz": sorted(self.frequencies), "pings_sampled": self.seen}
+
+
 def log_info(log) -> dict:
     """Summary of an open log (DiveLog or SurveyLog), as `auvpost info` prints it (one streaming pass)."""
     from auvpost.io.hydro.survey import SurveyLog, survey_info
@@ -101,10 +132,14 @@ def log_info(log) -> dict:
     stats = {t.name: _Running() for t in topics}
     foreign = {t.name: _foreign(t.name, t.msgtype, reader.typestore.fielddefs) for t in topics
                if t.role is Role.OTHER and t.msgtype not in typestore().fielddefs}
+    sidescans = {t.name: _SidescanSeen(log.declared[t.name]) for t in topics if t.role is Role.SIDESCAN}
     for conn, ts, raw in log.raw_messages([t.name for t in topics]):
         rec = ts * 1e-9
         st = stats[conn.topic]
         st.record(rec)
+        seen = sidescans.get(conn.topic)
+        if seen is not None and seen.seen < SAMPLED:
+            seen.observe(reader.deserialize(raw, conn.msgtype))
         entry = foreign.get(conn.topic)
         if entry and "suggested" in entry and entry["_seen"] < SAMPLED:
             _observe(entry, reader.deserialize(raw, conn.msgtype))
@@ -131,6 +166,8 @@ def log_info(log) -> dict:
                 entry["suggested"]["angle_unit"] = _angle_unit(span).value
                 entry["angle_span"] = [round(v, 4) for v in span]
             out_topics[-1].update(entry)
+        if info.name in sidescans:
+            out_topics[-1]["sidescan"] = sidescans[info.name].summary()
         if st.n == 0:
             continue
         role = roles.setdefault(info.role.value, {"topics": [], "_stats": [], "largest_gap_s": 0.0, "non_monotonic": 0})

@@ -25,6 +25,7 @@ class Role(StrEnum):
     TF = "tf"
     IMU = "imu"
     DEPTH = "depth"
+    SIDESCAN = "sidescan"
     OTHER = "other"
 
 
@@ -112,3 +113,23 @@ class TopicInfo:
     count: int
     role: Role
     rate_hz: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class SidescanPing:
+    """One side-scan ping: both sides' samples from nadir outwards (XTF stores the port side from its far end, a
+    ROS driver's order is declared), each sample slant_range / len(samples) of slant range; the sensor's fix and
+    attitude at the ping."""
+
+    index: int  # in its file (its topic)
+    t: float  # s, UTC (POSIX)
+    x: float  # longitude (deg) when geographic, else easting (m); NaN with no fix
+    y: float  # latitude (deg) or northing (m)
+    heading: float  # deg clockwise from north
+    altitude: float  # m above the seabed, as logged (NaN when not)
+    depth: float  # m below the surface
+    sound_speed: float  # m/s
+    port: np.ndarray  # (samples,) float32
+    starboard: np.ndarray
+    port_range: float  # m: slant range of the last port sample
+    starboard_range: float

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from auvpost.io.errors import IngestError
+from auvpost.io.records import SidescanPing
 
 XTF_SUFFIX = ".xtf"
 _SONAR = 0  # XTFHeaderType.sonar: side-scan and sub-bottom pings
@@ -27,25 +28,6 @@ class XtfChannel:
     side: str  # "port" | "starboard"
     frequency_khz: float
     bytes_per_sample: int
-
-
-@dataclass(frozen=True, slots=True)
-class SidescanPing:
-    """One side-scan ping: both sides' samples from nadir outwards (XTF stores the port side from its far end),
-    each sample slant_range / len(samples) of slant range; the sensor's fix and attitude at the ping."""
-
-    index: int  # in its file
-    t: float  # s, UTC (POSIX)
-    x: float  # longitude (deg) when geographic, else easting (m); NaN with no fix
-    y: float  # latitude (deg) or northing (m)
-    heading: float  # deg clockwise from north
-    altitude: float  # m above the seabed, as logged (NaN when not)
-    depth: float  # m below the surface
-    sound_speed: float  # m/s
-    port: np.ndarray  # (samples,) float32
-    starboard: np.ndarray
-    port_range: float  # m: slant range of the last port sample
-    starboard_range: float
 
 
 class XtfFile:

@@ -12,10 +12,12 @@ from PIL import Image
 from scipy import ndimage
 
 from auvpost.config import Config, as_dict
+from auvpost.io.bag import DiveLog, find_log
 from auvpost.io.errors import IngestError
 from auvpost.io.exports import write_geotiff
 from auvpost.io.geo import LocalGrid, Projection, utm_epsg
 from auvpost.io.objects import load_objects
+from auvpost.io.records import SidescanPing
 from auvpost.io.workspace import StepResult, Workspace, atomic_path, write_json, write_text
 from auvpost.io.xtf import XTF_SUFFIX, XtfFile
 from auvpost.progress import progress
@@ -28,8 +30,9 @@ STEP = "sidescan"
 SIDES = ("port", "starboard")
 
 
-def xtf_lines(source: Path) -> list[Path]:
-    """The lines of a survey: one .xtf file, or every .xtf file in a folder (sorted by name)."""
+def side_scan_lines(source: Path) -> list[Path]:
+    """The lines of a survey: one .xtf file, every .xtf file in a folder (sorted by name), or a ROS dive log (its
+    declared side-scan topic is one line)."""
     source = Path(source)
     if source.is_file() and source.suffix.lower() == XTF_SUFFIX:
         return [source]
@@ -37,8 +40,21 @@ def xtf_lines(source: Path) -> list[Path]:
         files = sorted(p for p in source.iterdir() if p.suffix.lower() == XTF_SUFFIX)
         if files:
             return files
-    raise IngestError(f"{source} is neither an .xtf file nor a folder holding some",
-                      hint="give a side-scan line (.xtf) or the folder of a survey's lines")
+    try:
+        return [find_log(source)]
+    except IngestError:
+        raise IngestError(f"{source} is neither an .xtf file, a folder of them, nor a ROS dive log",
+                          hint="give a side-scan line (.xtf), the folder of a survey's lines, or a log whose "
+                               "side-scan topic ingest.custom declares") from None
+
+
+def _read_pings(path: Path, config: Config) -> tuple[list[SidescanPing], bool]:
+    """A line's pings (its samples are its waterfall: the product itself) and whether its fixes are lon / lat."""
+    if path.suffix.lower() == XTF_SUFFIX:
+        with XtfFile(path) as xtf:
+            return list(xtf.pings()), xtf.geographic
+    with DiveLog(path, options=config.ingest) as log:
+        return list(log.sidescan()), True
 
 
 @dataclass
@@ -61,9 +77,7 @@ class Line:
 
 def process_line(path: Path, config: Config) -> Line:
     sc = config.sidescan
-    with XtfFile(path) as xtf:
-        pings = list(xtf.pings())  # a line's samples are its waterfall: the product itself
-        geographic = xtf.geographic
+    pings, geographic = _read_pings(path, config)
     if not pings:
         raise IngestError(f"{path} holds no side-scan pings", hint="check that it is a side-scan line")
     n = min(min(len(p.port), len(p.starboard)) for p in pings)
@@ -126,9 +140,9 @@ def run(source: Path, workspace: Workspace, config: Config, *, objects: Path | N
         force: bool = False) -> StepResult:
     """Build WS/sidescan/ from a line or a folder of lines (skipped when they and the config are unchanged); with
     an object database, its objects matched to the contacts."""
-    files = xtf_lines(source)
+    files = side_scan_lines(source)
     sc = config.sidescan
-    cfg = {"ingest": {"returns": as_dict(config.ingest.returns), "origin": config.ingest.origin}, "sidescan": as_dict(sc)}
+    cfg = {"ingest": as_dict(config.ingest), "sidescan": as_dict(sc)}
     models = load_objects(objects) if objects is not None else None
     if models is not None and config.ingest.origin is None:
         raise SidescanError(f"{objects} is in the dive's local frame, and nothing says where that frame lies",

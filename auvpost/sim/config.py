@@ -109,7 +109,8 @@ class ImagingSonarConfig(EchoConfig):
 @dataclass
 class SidescanSimConfig(EchoConfig):
     """A side-scan sonar on the survey legs (a 600 kHz payload of the Sea Scan / EdgeTech class), logged as XTF
-    (DIR/sidescan.xtf) with the vehicle's fixes in lon / lat; off unless enabled."""
+    (DIR/sidescan.xtf) with the vehicle's fixes in lon / lat, and as its driver's message in the dive log
+    (/sidescan/ping); off unless enabled."""
 
     enabled: bool = False
     frequency_khz: float = 600.0

@@ -14,14 +14,14 @@ import yaml
 
 from auvpost.geometry import matrix_to_quat, quat_to_matrix
 from auvpost.io import encode
-from auvpost.io.records import NavSample, SonarPing, Transform
+from auvpost.io.records import NavSample, SidescanPing, SonarPing, Transform
 from auvpost.io.workspace import dumps
 from auvpost.io.geo import LocalGrid
 from auvpost.io.hydro.gsf import HEADING_STEP_DEG, POSITION_STEP_DEG, GsfWriter
 from auvpost.io.hydro.records import SwathPing
 from auvpost.io.nav import GapPolicy, NavTrack
 from auvpost.io.writer import LogWriter
-from auvpost.io.xtf import SidescanPing, XtfWriter
+from auvpost.io.xtf import XtfWriter
 from auvpost.progress import progress
 from auvpost.sim.config import SceneKind, ScanMessage, SimConfig, SonarMessage
 from auvpost.sim.errors import SimulationError
@@ -29,7 +29,8 @@ from auvpost.sim.mission import Phase, build_trajectory
 from auvpost.sim.scanner import SCANNER_FRAME, LaserScanner
 from auvpost.sim.navigation import depth_to_pressure, simulate_navigation, truth_track
 from auvpost.sim.scene import Scene, build_scene
-from auvpost.sim.sonar import SCAN_LINE_TYPE, ImagingSonar, ScanningSonar, SideScan, bin_centres, scan_line_types
+from auvpost.sim.sonar import (SCAN_LINE_TYPE, SIDESCAN_TOPIC, SIDESCAN_TYPE, ImagingSonar, ScanningSonar, SideScan,
+                               bin_centres, scan_line_types, sidescan_declaration, sidescan_types)
 from auvpost.sim.sensors import (MBES_MOUNT_QUAT, SOUND_SPEED, RayScene, StereoRenderer, mbes_angles, mbes_directions,
                                  simulate_ping)
 
@@ -75,7 +76,11 @@ def simulate(config: SimConfig, out: Path) -> Path:
         _write_truth(stage / "truth", scene, times, pos, quat, config)
         _write_objects(stage / "objects.yaml", scene, config)
         # the navigation's datum, as a vehicle's configuration declares it: places the log's frame on the Earth
-        (stage / "auvpost.yaml").write_text(yaml.safe_dump({"ingest": {"origin": [config.origin_lon, config.origin_lat]}}))
+        # and its side-scan driver's topic
+        ingest = {"origin": [config.origin_lon, config.origin_lat]}
+        if config.sidescan.enabled and config.scene is not SceneKind.TANK:
+            ingest["custom"] = [sidescan_declaration()]
+        (stage / "auvpost.yaml").write_text(yaml.safe_dump({"ingest": ingest}, sort_keys=False))
         if out.exists():
             out.rmdir()
         stage.rename(out)
@@ -129,7 +134,7 @@ def _write_log(path: Path, scene: Scene, traj, nav, config: SimConfig) -> np.nda
     xtf = XtfWriter(path.parent / SIDESCAN_NAME, frequency_khz=config.sidescan.frequency_khz) if sss else nullcontext()
     gsf = GsfWriter(path.parent / GSF_NAME) if config.gsf else nullcontext()
     logged = NavTrack(nav.t, nav.position, nav.orientation, nav.covariance, max_gap=2.0) if config.gsf else None
-    with (LogWriter(path, config.format) as w, xtf as xw, gsf as gw,
+    with (LogWriter(path, config.format, types=sidescan_types() if sss else None) as w, xtf as xw, gsf as gw,
           progress("simulating dive", total=len(events)) as advance):
         for t_rec, _, stream, i in events:
             advance(1)
@@ -143,6 +148,8 @@ def _write_log(path: Path, scene: Scene, traj, nav, config: SimConfig) -> np.nda
                     tfs.append(Transform(BODY, "fls", fls.mount, matrix_to_quat(fls.r_bs)))
                 if scanner is not None:
                     tfs.append(Transform(BODY, SCANNER_FRAME, scanner.mount, np.array([0, 0, 0, 1.0])))
+                if sss is not None:
+                    tfs.append(Transform(BODY, "sidescan", sss.mount, np.array([0, 0, 0, 1.0])))
                 w.write("/tf_static", "tf2_msgs/msg/TFMessage", t_rec, encode.tf_message(w, tfs, traj.times[0]))
             elif stream in ("nav", "dr"):
                 position = nav.position[i] if stream == "nav" else nav.dr_position[i]
@@ -170,11 +177,16 @@ def _write_log(path: Path, scene: Scene, traj, nav, config: SimConfig) -> np.nda
                 _write_ping(w, config, ping, angles, sonar_dirs, t_rec)
                 if gw is not None:
                     gw.write(_swath(ping, logged, grid, config, quat_to_matrix(mount) @ sonar_dirs.T))
-            elif stream == "sss":  # the payload's own log: its clock, the vehicle's fix, true heading, altitude
-                t = float(streams["sss"][i])
+            elif stream == "sss":  # the driver's message in the log; the payload's own XTF: its clock, the vehicle's
+                t = float(streams["sss"][i])  # fix, true heading, altitude
                 pos, quat, _ = truth.interpolate([t])
                 r_wb = quat_to_matrix(quat[0])
                 port, starboard = sss.ping(r_wb, pos[0], np.random.default_rng([config.seed, 9, i]))
+                cs = config.sidescan
+                w.write(SIDESCAN_TOPIC, SIDESCAN_TYPE, t_rec, w.msg(
+                    SIDESCAN_TYPE, header=w.header(t, "sidescan"), frequency=np.float32(cs.frequency_khz),
+                    sound_speed=np.float32(SOUND_SPEED), sample_interval=np.float32(2 * cs.range / (SOUND_SPEED * cs.samples)),
+                    port=port[::-1].copy(), starboard=starboard))
                 lon, lat = grid.to_geographic(grid.origin[0] + pos[0, 0], grid.origin[1] + pos[0, 1])
                 heading = grid.true_heading(grid.origin[0] + pos[0, 0], grid.origin[1] + pos[0, 1],
                                             np.rad2deg(np.arctan2(r_wb[0, 0], r_wb[1, 0])))

@@ -1,8 +1,8 @@
 """Simulated acoustic imagers, by ray casting: a mechanical scanning sonar (one rotating beam) and a
-forward-looking imaging sonar (a fan of beams). Each beam is a bundle of rays over its width and vertical aperture;
+forward-looking imaging sonar (a fan of beams), and a side-scan. Each beam is a bundle of rays over its width and vertical aperture;
 a bin holds the echo of the rays whose range falls in it (beam pattern, incidence, speckle), over a noise floor,
-the head's ring-down and a weaker multipath echo. Also the scanning sonar driver's own scan-line message, registered
-with its definition so the log describes itself."""
+the head's ring-down and a weaker multipath echo. Also the scanning sonar's and the side-scan's driver messages,
+registered with their definitions so the log describes itself."""
 
 from __future__ import annotations
 
@@ -27,11 +27,37 @@ uint8[] data
 # head_angle: gradians (0–400) counter-clockwise from the head's x axis; range: m, the far edge of the last bin;
 # data: the intensity of each range bin, from the head out.
 
+SIDESCAN_TYPE = "sidescan_msgs/msg/SidescanPing"
+SIDESCAN_DEFINITION = """
+# One ping of a side-scan sonar, as its driver publishes it
+std_msgs/Header header
+float32 frequency
+float32 sound_speed
+float32 sample_interval
+uint16[] port
+uint16[] starboard
+"""
+# frequency: kHz; sound_speed: m/s; sample_interval: s of two-way travel time per sample; port: the port channel's
+# samples from the far range in to nadir (as the payload's XTF stores them); starboard: from nadir out.
+SIDESCAN_TOPIC = "/sidescan/ping"
+
+
+def sidescan_declaration() -> dict:
+    """The ingest.custom entry a vehicle's configuration carries for the simulated side-scan driver's topic."""
+    return {"topic": SIDESCAN_TOPIC, "kind": "sidescan", "port": "port", "port_order": "far_in",
+            "starboard": "starboard", "sample_interval": "sample_interval", "sound_speed": "sound_speed",
+            "frequency": "frequency"}
+
+
 BEAM_SAMPLES = (9, 15)  # rays across a beam: horizontal (over ±1.5 beamwidths), vertical (over the aperture)
 
 
 def scan_line_types() -> dict:
     return get_types_from_msg(SCAN_LINE_DEFINITION, SCAN_LINE_TYPE)
+
+
+def sidescan_types() -> dict:
+    return get_types_from_msg(SIDESCAN_DEFINITION, SIDESCAN_TYPE)
 
 
 def bin_centres(range_m: float, bins: int) -> np.ndarray:

@@ -101,3 +101,66 @@ def test_the_contacts_are_a_priori_objects_for_the_map(flat_survey, tmp_path):
     assert result.exit_code == 0, result.stderr
     (detection,) = json.loads((tmp_path / "map" / "detections.json").read_text())["detections"]
     assert detection["matched_object"] == model.id
+
+
+def test_the_ros_logs_side_scan_topic_gives_the_same_contact(flat_survey, tmp_path):
+    """The same pings as the driver's own message in the dive log (declared in the dive's auvpost.yaml, port from
+    the far range in, samples by their travel time), placed by the logged navigation and the transducer's TF."""
+    dive, products = flat_survey
+    result = run_cli("info", dive, "--json")
+    assert result.exit_code == 0, result.stderr
+    (topic,) = [t for t in json.loads(result.stdout)["topics"] if t["role"] == "sidescan"]
+    assert topic["sidescan"]["frequencies_khz"] == [600.0]
+    assert [c["samples_per_ping"] for c in topic["sidescan"]["channels"]] == [[1024], [1024]]
+    assert [c["slant_ranges_m"][0] for c in topic["sidescan"]["channels"]] == pytest.approx([30.0, 30.0], abs=0.01)
+    result = run_cli("sidescan", dive / "dive.mcap", "--out", tmp_path / "ws")
+    assert result.exit_code == 0, result.stderr
+    (from_xtf,) = json.loads((products / "contacts.json").read_text())
+    (from_log,) = json.loads((tmp_path / "ws" / "sidescan" / "contacts.json").read_text())
+    assert from_log["file"] == "dive.mcap" and from_log["matched_object"] == "slab_1"
+    assert abs(from_log["ping"] - from_xtf["ping"]) <= 2 and from_log["channel"] == from_xtf["channel"]
+    # the log's navigation is the vehicle's estimate (the XTF's fixes are the true track): within its error
+    assert np.hypot(from_log["x"] - from_xtf["x"], from_log["y"] - from_xtf["y"]) < 0.5
+    assert from_log["height"] == pytest.approx(from_xtf["height"], rel=0.05)
+
+
+def _sidescan_log(path, port):
+    from auvpost.io import encode
+    from auvpost.io.records import NavSample
+    from auvpost.io.writer import LogFormat, LogWriter
+    from auvpost.sim.sonar import SIDESCAN_TOPIC, SIDESCAN_TYPE, sidescan_types
+
+    with LogWriter(path, LogFormat.MCAP, types=sidescan_types()) as w:
+        for i, t in enumerate(np.arange(0.0, 3.0, 0.1)):
+            s = NavSample(float(t), np.array([t, 0.0, -5.0]), np.array([0, 0, 0, 1.0]), np.eye(6) * 0.01, "map")
+            w.write("/nav/odometry", "nav_msgs/msg/Odometry", float(t), encode.navigation(w, s, "nav_msgs/msg/Odometry"))
+            if i % 5 == 2:
+                w.write(SIDESCAN_TOPIC, SIDESCAN_TYPE, float(t), w.msg(
+                    SIDESCAN_TYPE, header=w.header(float(t), "sidescan"), frequency=np.float32(600),
+                    sound_speed=np.float32(1500), sample_interval=np.float32(4e-5), port=port,
+                    starboard=np.full(64, 100, np.uint16)))
+    return path
+
+
+def test_bad_side_scan_logs_are_one_line(flat_survey, tmp_path):
+    import yaml
+
+    from auvpost.sim.sonar import sidescan_declaration
+
+    dive, _ = flat_survey
+    declared = {"ingest": {"origin": [5.73, 58.97], "custom": [sidescan_declaration()]}}
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    _sidescan_log(empty / "dive.mcap", np.zeros(0, np.uint16))
+    (empty / "auvpost.yaml").write_text(yaml.safe_dump(declared))
+    result = run_cli("sidescan", empty / "dive.mcap", "--out", tmp_path / "ws")
+    assert_clean_error(result, "no samples on its port channel")
+    undeclared = tmp_path / "undeclared"
+    undeclared.mkdir()
+    _sidescan_log(undeclared / "dive.mcap", np.full(64, 100, np.uint16))
+    result = run_cli("sidescan", undeclared / "dive.mcap", "--out", tmp_path / "ws")
+    assert_clean_error(result, "no side-scan topic declared")
+    (undeclared / "auvpost.yaml").write_text(yaml.safe_dump({"ingest": {"custom": declared["ingest"]["custom"]}}))
+    result = run_cli("sidescan", undeclared / "dive.mcap", "--out", tmp_path / "ws")
+    assert_clean_error(result, "nothing places the log's world frame on the earth")
+    assert not (tmp_path / "ws" / "sidescan").exists()
