@@ -24,7 +24,7 @@ from auvpost.progress import progress
 from auvpost.sidescan.contacts import Contact, find_contacts
 from auvpost.sidescan.errors import SidescanError
 from auvpost.sidescan.mosaic import Mosaic, sample_positions
-from auvpost.sidescan.processing import bottom_track, ground_range, normalise
+from auvpost.sidescan.processing import bottom_track, ground_range, noise_floor, normalise, over_structure
 
 STEP = "sidescan"
 SIDES = ("port", "starboard")
@@ -92,12 +92,16 @@ def process_line(path: Path, config: Config) -> Line:
     if not np.isfinite(altitude).any():
         raise SidescanError(f"{path}: no seabed return in any ping", hint="check the gain and ingest.returns")
     cell = sc.ground_cell or spacing
-    norm = normalise(ground_range(profiles, spacing, altitude, cell))
+    norm, level = normalise(ground_range(profiles, spacing, altitude, cell))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        noise = noise_floor(profiles, spacing, altitude, config.ingest.returns.blanking)[:, None] / level
     heading = _smoothed_heading(np.array([p.heading for p in pings]))
     along = _along_spacing(x, y, geographic)
-    contacts = find_contacts(norm, altitude, cell, along, sc, SIDES)
-    return Line(path, x, y, heading, altitude, np.array([p.altitude for p in pings]),
-                np.array([p.depth for p in pings]), spacing, cell, norm, geographic, contacts)
+    depth = np.array([p.depth for p in pings])
+    seen = np.where(over_structure(altitude, depth, along, 3.0 * sc.max_extent)[:, None, None], np.nan, norm)
+    contacts = find_contacts(seen, noise, altitude, heading, cell, along, sc, SIDES)
+    return Line(path, x, y, heading, altitude, np.array([p.altitude for p in pings]), depth, spacing, cell, norm,
+                geographic, contacts)
 
 
 def _interpolated_fixes(t: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -180,7 +184,7 @@ def run(source: Path, workspace: Workspace, config: Config, *, objects: Path | N
             _write_waterfall(out / f"waterfall_{line.path.stem}.png", line.norm)
             for c in line.contacts:
                 contacts.append(_contact_record(len(contacts) + 1, line, c, projection))
-        contacts = merge_contacts(contacts, sc.merge)
+        contacts = merge_contacts(contacts, sc.merge, projection)
         grid = LocalGrid(*config.ingest.origin, crs=projection.crs.to_string()) if config.ingest.origin else None
         if models is not None:
             match_objects(contacts, models, grid.origin)
@@ -279,25 +283,64 @@ def _contact_record(number: int, line: Line, c: Contact, projection: Projection)
         "lat": round(float(lat), 8), "lon": round(float(lon), 8), "height": round(c.height, 3),
         "ground_range": round(c.ground_range, 3), "shadow_length": round(c.shadow_length, 3),
         "along_track": round(c.along, 3), "seabed_depth": round(float(seabed), 3), "score": round(c.score, 4),
-        "matched_object": None,
+        "complete": c.complete, "matched_object": None,
+        "_look": (float(x), float(y), float(line.heading[i]), c.side, c.near_range),
     }
 
 
-def merge_contacts(contacts: list[dict], distance: float) -> list[dict]:
-    """One contact per object: contacts of other pings, sides or lines within `distance` m (plus half their own
-    along-track extent) of a stronger one are the same object seen again; the strongest look stands for it, seen
-    `looks` times. Renumbered by score."""
-    kept: list[dict] = []
+def merge_contacts(contacts: list[dict], distance: float, projection: Projection) -> list[dict]:
+    """One contact per object: looks of other pings, sides or lines within `distance` m plus half the two looks'
+    along-track extents (their footprints overlap) of a stronger one are the same object seen again. The strongest look names it (file, ping,
+    channel, sample); its height is the median of the looks whose shadow ends inside the swath (else the largest,
+    a lower bound); seen `looks` times; renumbered by score. Its place is fitted to the looks (place_object)."""
+    groups: list[list[dict]] = []
     for c in sorted(contacts, key=lambda c: -c["score"]):
-        for k in kept:
-            if np.hypot(c["x"] - k["x"], c["y"] - k["y"]) <= distance + 0.5 * max(c["along_track"], k["along_track"]):
-                k["looks"] += 1
+        for group in groups:
+            k = group[0]
+            if np.hypot(c["x"] - k["x"], c["y"] - k["y"]) <= distance + 0.5 * (c["along_track"] + k["along_track"]):
+                group.append(c)
                 break
         else:
-            kept.append({**c, "looks": 1})
-    for i, c in enumerate(kept, start=1):
-        c["id"] = f"contact_{i}"
+            groups.append([c])
+    kept = []
+    for i, group in enumerate(groups, start=1):
+        x, y = place_object(group) if len(group) > 1 else (group[0]["x"], group[0]["y"])
+        lon, lat = projection.to_geographic(x, y)
+        complete = [c["height"] for c in group if c["complete"]]
+        height = float(np.median(complete)) if complete else max(c["height"] for c in group)
+        record = {**group[0], "id": f"contact_{i}", "x": round(x, 3), "y": round(y, 3), "lat": round(float(lat), 8),
+                  "lon": round(float(lon), 8), "height": round(height, 3), "looks": len(group)}
+        del record["complete"], record["_look"]
+        kept.append(record)
     return kept
+
+
+def place_object(looks: list[dict]) -> tuple[float, float]:
+    """The object's centre from its looks, by weighted least squares over the centre c and the object's half-width
+    w: each look's ping lies on the object's along-track middle, f · (c − p) = 0, and its near top edge at w short
+    of the centre across track, u · (c − p) = near + w (f the ping's heading, u towards the object, p its fix). The
+    near edge is the robust part of a look: a flat top seen at grazing is as dark as the shadow behind it, so the
+    far edge may be read short. Looks from opposite sides fix w; from one side only, w is half the shadow's
+    along-track extent (a prior that only then decides). Weights: score / range² (a look's place degrades with
+    range: the beam widens along track, a raised edge lays over further)."""
+    rows, rhs, weights = [], [], []
+    for c in looks:
+        x0, y0, heading, side, near = c["_look"]
+        h = np.deg2rad(heading)
+        f = np.array([np.sin(h), np.cos(h)])
+        u = np.array([np.cos(h), -np.sin(h)]) * (1.0 if side == "starboard" else -1.0)
+        p = np.array([x0, y0])
+        w = c["score"] / max(c["ground_range"], 1.0) ** 2
+        rows += [[*f, 0.0], [*u, -1.0]]
+        rhs += [f @ p, u @ p + near]
+        weights += [w, w]
+    prior = 1e-3 * sum(weights)
+    rows.append([0.0, 0.0, 1.0])
+    rhs.append(0.5 * float(np.median([c["along_track"] for c in looks])))
+    weights.append(prior)
+    sw = np.sqrt(np.array(weights))[:, None]
+    solution, *_ = np.linalg.lstsq(np.array(rows) * sw, np.array(rhs) * sw[:, 0], rcond=None)
+    return float(solution[0]), float(solution[1])
 
 
 def _line_summary(line: Line) -> dict:

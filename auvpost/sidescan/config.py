@@ -18,7 +18,9 @@ class SidescanConfig:
     min_height: float = 0.2  # m, from the shadow's length
     nadir: float = 1.0  # m of ground range either side of the track whose glare is neither shadow nor highlight
     merge: float = 2.0  # m: one object's shadow parts closer than this are one contact (masts, rails, the hull)
+    max_extent: float = 15.0  # m: the widest object across track whose highlight is sought before its shadow
+    max_turn: float = 5.0  # deg: a look whose heading turns more over its pings is smeared by the turn, left out
 
     def __post_init__(self) -> None:
-        check_options(self, positive=("ground_cell", "mosaic_resolution", "shadow", "highlight", "merge"),
+        check_options(self, positive=("ground_cell", "mosaic_resolution", "shadow", "highlight", "merge", "max_extent", "max_turn"),
                       non_negative=("min_shadow_area", "min_height", "nadir"))

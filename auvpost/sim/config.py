@@ -114,14 +114,16 @@ class SidescanSimConfig(EchoConfig):
 
     enabled: bool = False
     frequency_khz: float = 600.0
-    range: float = 30.0  # m of slant range per side
-    samples: int = 1024  # per side
+    range: float | None = None  # m of slant range per side; None: 6 × the survey altitude (side-scan surveys fly
+    #                             at 10–20 % of their range)
+    sample_size: float = 0.03  # m of slant range per sample (a 600 kHz pulse resolves about 1.5 cm)
     rate: float = 8.0  # pings per second
     beamwidth_deg: float = 0.5  # along track, −3 dB
     vertical_aperture_deg: float = 80.0
     tilt_deg: float = 45.0  # the beams' axis below the horizontal
     rays: int = 400  # across the vertical aperture, per side
-    echo_level: float = 40000.0  # 16-bit samples
+    echo_level: float = 2.0e6  # 16-bit samples: the seabed at the far range about 15 dB over the noise, as a survey
+    #                            side-scan's is (shadows there are dark)
     noise: float = 40.0
     ringdown: float = 0.0
     multipath: float = 0.0
@@ -129,7 +131,7 @@ class SidescanSimConfig(EchoConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        check_options(self, positive=("frequency_khz", "range", "samples", "rate", "beamwidth_deg",
+        check_options(self, positive=("frequency_khz", "range", "sample_size", "rate", "beamwidth_deg",
                                       "vertical_aperture_deg", "rays"))
 
 

@@ -25,7 +25,7 @@ from auvpost.io.xtf import XtfWriter
 from auvpost.progress import progress
 from auvpost.sim.config import SceneKind, ScanMessage, SimConfig, SonarMessage
 from auvpost.sim.errors import SimulationError
-from auvpost.sim.mission import Phase, build_trajectory
+from auvpost.sim.mission import Phase, build_trajectory, sidescan_range
 from auvpost.sim.scanner import SCANNER_FRAME, LaserScanner
 from auvpost.sim.navigation import depth_to_pressure, simulate_navigation, truth_track
 from auvpost.sim.scene import Scene, build_scene
@@ -64,6 +64,8 @@ def simulate(config: SimConfig, out: Path) -> Path:
     stage.mkdir(parents=True)
     try:
         scene = build_scene(config)
+        if config.sidescan.enabled:  # seabed out to the side-scan's reach
+            scene.margin = max(scene.margin, sidescan_range(config))
         if config.scene is SceneKind.TANK:
             times, world_from_head = _write_tank_log(stage / config.format.log_name(), scene, config)
             pos = np.broadcast_to(world_from_head[:3, 3], (len(times), 3))
@@ -128,7 +130,7 @@ def _write_log(path: Path, scene: Scene, traj, nav, config: SimConfig) -> np.nda
     angles = mbes_angles(config.mbes)
     sonar_dirs = mbes_directions(angles)
     mount = _sonar_mount_quat(config.mbes.message)
-    sss = SideScan(rays, config.sidescan, config.seed) if "sss" in streams else None
+    sss = SideScan(rays, config.sidescan, config.seed, sidescan_range(config)) if "sss" in streams else None
     grid = LocalGrid(config.origin_lon, config.origin_lat) if sss or config.gsf else None
     cov_dr = np.zeros((6, 6))
     xtf = XtfWriter(path.parent / SIDESCAN_NAME, frequency_khz=config.sidescan.frequency_khz) if sss else nullcontext()
@@ -185,7 +187,7 @@ def _write_log(path: Path, scene: Scene, traj, nav, config: SimConfig) -> np.nda
                 cs = config.sidescan
                 w.write(SIDESCAN_TOPIC, SIDESCAN_TYPE, t_rec, w.msg(
                     SIDESCAN_TYPE, header=w.header(t, "sidescan"), frequency=np.float32(cs.frequency_khz),
-                    sound_speed=np.float32(SOUND_SPEED), sample_interval=np.float32(2 * cs.range / (SOUND_SPEED * cs.samples)),
+                    sound_speed=np.float32(SOUND_SPEED), sample_interval=np.float32(2 * sss.range / (SOUND_SPEED * sss.samples)),
                     port=port[::-1].copy(), starboard=starboard))
                 lon, lat = grid.to_geographic(grid.origin[0] + pos[0, 0], grid.origin[1] + pos[0, 1])
                 heading = grid.true_heading(grid.origin[0] + pos[0, 0], grid.origin[1] + pos[0, 1],
@@ -193,7 +195,7 @@ def _write_log(path: Path, scene: Scene, traj, nav, config: SimConfig) -> np.nda
                 altitude = float(pos[0, 2] - scene.seabed.height(pos[0, 0], pos[0, 1]))
                 xw.write(SidescanPing(i, PAYLOAD_EPOCH + t, float(lon), float(lat), float(heading), altitude,
                                       float(-pos[0, 2]), SOUND_SPEED, port.astype(np.float32),
-                                      starboard.astype(np.float32), config.sidescan.range, config.sidescan.range))
+                                      starboard.astype(np.float32), sss.range, sss.range))
             elif stream == "scan":
                 t0, tilt = traj.sweeps[i]
                 ping = scanner.sweep(float(t0), float(tilt), lambda ts: truth.interpolate(ts)[:2],

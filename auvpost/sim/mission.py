@@ -79,6 +79,11 @@ def survey_altitude(config: SimConfig) -> float:
     return {SceneKind.MANIFOLD: 8.0, SceneKind.FLAT: 7.0, SceneKind.BREAKWATER: 15.0}[config.scene]
 
 
+def sidescan_range(config: SimConfig) -> float:
+    """m of slant range per side of the simulated side-scan: as configured, else 6 × the survey altitude."""
+    return config.sidescan.range if config.sidescan.range is not None else 6.0 * survey_altitude(config)
+
+
 def lawnmower(extent: tuple[float, float, float, float], spacing: float, *, along_x: bool = True) -> list[np.ndarray]:
     """Waypoints of a meander covering the rectangle with tracks `spacing` apart."""
     x0, x1, y0, y1 = extent

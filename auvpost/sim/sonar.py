@@ -196,8 +196,9 @@ class SideScan:
     """Pings of a side-scan sonar on the vehicle: a beam to each side (port +y, starboard −y of base_link),
     narrow along track, its wide vertical aperture tilted down; the seabed's backscatter varies with a texture."""
 
-    def __init__(self, rays: RayScene, cfg: SidescanSimConfig, seed: int) -> None:
-        self.rays, self.cfg, self.seed = rays, cfg, seed
+    def __init__(self, rays: RayScene, cfg: SidescanSimConfig, seed: int, range_m: float) -> None:
+        self.rays, self.cfg, self.seed, self.range = rays, cfg, seed, range_m
+        self.samples = int(round(range_m / cfg.sample_size))
         self.mount = np.asarray(cfg.mount_xyz, float)
         self.bundle = BeamBundle(cfg.beamwidth_deg, cfg.vertical_aperture_deg, samples=(3, cfg.rays),
                                  tilt_deg=cfg.tilt_deg)
@@ -215,6 +216,6 @@ class SideScan:
         for azimuth in (np.pi / 2, -np.pi / 2):
             dirs = self.bundle.directions(np.array([azimuth])) @ r_wb.T
             sides.append(to_uint(echo_profiles(self.rays, origin, dirs, self.bundle.weight, self.bundle.spacing,
-                                               cfg.range, cfg.samples, cfg, rng, texture=self._texture)[0],
+                                               self.range, self.samples, cfg, rng, texture=self._texture)[0],
                                  np.uint16))
         return sides[0], sides[1]

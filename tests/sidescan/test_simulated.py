@@ -72,6 +72,40 @@ def test_the_mosaic_lies_in_the_scenes_crs_over_its_objects(flat_survey):
     assert abs(summary["lines"][0]["altitude_m"]["median"] - summary["lines"][0]["logged_altitude_median_m"]) < 1.0
 
 
+def assert_every_object_is_a_contact(dive, products):
+    """Issue 27's bar against the simulator's truth: each object a contact within 1.0 m of its true centre, its
+    height within 30 %, at most one other contact per 10,000 m² of the mosaic's seabed."""
+    geo = json.loads((dive / "truth" / "georef.json").read_text())
+    contacts = json.loads((products / "contacts.json").read_text())
+    xy = np.array([[c["x"] - geo["origin_easting"], c["y"] - geo["origin_northing"]] for c in contacts]).reshape(-1, 2)
+    matched = set()
+    for obj in json.loads((dive / "truth" / "objects.json").read_text())["objects"]:
+        distance = np.hypot(*(xy - np.array(obj["centroid"][:2])).T)
+        k = int(np.argmin(distance))
+        height = obj["bbox_max"][2] - obj["bbox_min"][2]
+        assert distance[k] < 1.0, (obj["id"], distance[k])
+        assert abs(contacts[k]["height"] / height - 1.0) <= 0.3, (obj["id"], contacts[k]["height"], height)
+        matched.add(k)
+    mosaic = json.loads((products / "summary.json").read_text())["mosaic"]
+    seabed = mosaic["cells_filled"] * mosaic["resolution"] ** 2
+    assert len(contacts) - len(matched) <= seabed / 10_000, (len(contacts), seabed)
+
+
+def test_the_flat_scenes_slab_is_a_contact(flat_survey):
+    assert_every_object_is_a_contact(*flat_survey)
+
+
+@pytest.mark.parametrize("scene, seed", [("manifold", 2), ("breakwater", 2)])
+def test_every_object_of_a_scene_is_a_contact(tmp_path, scene, seed):
+    """Seeds the contact search was not tuned on (it was on seeds 0 and 1 of each scene)."""
+    dive = tmp_path / "dive"
+    result = run_cli("simulate", "--scene", scene, "--seed", seed, "--out", dive, "--no-photo", "--sidescan")
+    assert result.exit_code == 0, result.stderr
+    result = run_cli("sidescan", dive / "sidescan.xtf", "--out", tmp_path / "ws")
+    assert result.exit_code == 0, result.stderr
+    assert_every_object_is_a_contact(dive, tmp_path / "ws" / "sidescan")
+
+
 def test_the_contact_is_matched_to_the_database_object(flat_survey, tmp_path):
     dive, products = flat_survey
     (contact,) = json.loads((products / "contacts.json").read_text())
@@ -111,8 +145,9 @@ def test_the_ros_logs_side_scan_topic_gives_the_same_contact(flat_survey, tmp_pa
     assert result.exit_code == 0, result.stderr
     (topic,) = [t for t in json.loads(result.stdout)["topics"] if t["role"] == "sidescan"]
     assert topic["sidescan"]["frequencies_khz"] == [600.0]
-    assert [c["samples_per_ping"] for c in topic["sidescan"]["channels"]] == [[1024], [1024]]
-    assert [c["slant_ranges_m"][0] for c in topic["sidescan"]["channels"]] == pytest.approx([30.0, 30.0], abs=0.01)
+    # 6 × the flat scene's survey altitude (7 m) of slant range, in samples of 3 cm
+    assert [c["samples_per_ping"] for c in topic["sidescan"]["channels"]] == [[1400], [1400]]
+    assert [c["slant_ranges_m"][0] for c in topic["sidescan"]["channels"]] == pytest.approx([42.0, 42.0], abs=0.01)
     result = run_cli("sidescan", dive / "dive.mcap", "--out", tmp_path / "ws")
     assert result.exit_code == 0, result.stderr
     (from_xtf,) = json.loads((products / "contacts.json").read_text())
