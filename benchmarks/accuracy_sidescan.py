@@ -5,8 +5,8 @@
 Each dive is simulated with its survey legs only and the side-scan (`simulate --no-photo --sidescan`), then
 `auvpost sidescan` runs on its XTF, both as a user runs them (fresh processes). Per object: the distance from its
 nearest contact to its true centre and that contact's height against the true one; per dive: the contacts that
-match no object, and the seabed the mosaic covers. The defaults were tuned on seeds 0 and 1 of each scene; the
-others are held out. Prints a Markdown table (docs/sidescan.md).
+match no object, and the seabed the mosaic covers. The defaults were tuned on the seeds TUNED names; the others
+are held out. Prints a Markdown table (docs/sidescan.md).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import numpy as np
 AUVPOST = str(Path(sys.executable).with_name("auvpost"))
 DIVES = ["flat:0", "flat:1", "flat:2", "flat:3", "flat:4", "manifold:0", "manifold:1", "manifold:2",
          "breakwater:0", "breakwater:1", "breakwater:2"]
-TUNED = {0, 1}
+TUNED = {"flat": {0, 1, 2}, "manifold": {0, 1}, "breakwater": {0, 1}}  # the seeds the defaults were tuned on
 
 
 def score(scene: str, seed: int, root: Path) -> list[str]:
@@ -46,7 +46,7 @@ def score(scene: str, seed: int, root: Path) -> list[str]:
         k = int(np.argmin(d))
         matched.add(k)
         c = contacts[k]
-        rows.append([f"{scene} {seed}{'' if seed in TUNED else ' (held out)'}", obj["id"], f"{d[k]:.2f} m",
+        rows.append([f"{scene} {seed}{'' if seed in TUNED[scene] else ' (held out)'}", obj["id"], f"{d[k]:.2f} m",
                      f"{c['height']:.2f} / {true_height:.2f} m ({c['height'] / true_height - 1:+.0%})", str(c["looks"])])
     area = mosaic["cells_filled"] * mosaic["resolution"] ** 2
     others = [""] * (len(rows) - 1) + [f"{len(contacts) - len(matched)} in {area / 10_000:.1f} ha"]

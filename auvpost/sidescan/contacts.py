@@ -52,8 +52,10 @@ def find_contacts(norm: np.ndarray, noise: np.ndarray, altitude: np.ndarray, hea
         dark = (img < limit[None, :]) & valid & (g[None, :] > nadir)
         # one object's shadow, broken by speckle and by its own structure, is one region: gaps under `merge` m close
         step = float(np.median(along_spacing))
-        dark = ndimage.binary_closing(dark, structure=np.ones((max(3, int(round(merge / step))) | 1,
-                                                               max(3, int(round(merge / cell))) | 1)))
+        box = (max(3, int(round(merge / step))) | 1, max(3, int(round(merge / cell))) | 1)
+        # a closing by a rectangle is separable: running maxima then minima (scipy's binary_closing is 20 × slower)
+        dark = ndimage.minimum_filter(ndimage.maximum_filter(dark.astype(np.uint8), box, mode="constant", cval=0),
+                                      box, mode="constant", cval=1).astype(bool)
         labels, count = ndimage.label(dark)
         first_bin = int(np.ceil(nadir / cell))  # the nadir band's glare is no highlight
         window = max(1, int(round(config.max_extent / cell)))

@@ -97,13 +97,25 @@ def test_the_flat_scenes_slab_is_a_contact(flat_survey):
 
 @pytest.mark.parametrize("scene, seed", [("manifold", 2), ("breakwater", 2)])
 def test_every_object_of_a_scene_is_a_contact(tmp_path, scene, seed):
-    """Seeds the contact search was not tuned on (it was on seeds 0 and 1 of each scene)."""
+    """Seeds the contact search was not tuned on (benchmarks/accuracy_sidescan.py: TUNED)."""
     dive = tmp_path / "dive"
     result = run_cli("simulate", "--scene", scene, "--seed", seed, "--out", dive, "--no-photo", "--sidescan")
     assert result.exit_code == 0, result.stderr
     result = run_cli("sidescan", dive / "sidescan.xtf", "--out", tmp_path / "ws")
     assert result.exit_code == 0, result.stderr
-    assert_every_object_is_a_contact(dive, tmp_path / "ws" / "sidescan")
+    products = tmp_path / "ws" / "sidescan"
+    assert_every_object_is_a_contact(dive, products)
+    # each object's contact read off the mosaic (the centre of the cell it falls in): within a cell + 0.5 m of the truth
+    import rasterio
+
+    geo = json.loads((dive / "truth" / "georef.json").read_text())
+    contacts = json.loads((products / "contacts.json").read_text())
+    with rasterio.open(products / "mosaic.tif") as ds:
+        cells = [ds.xy(*ds.index(c["x"], c["y"])) for c in contacts]
+        resolution = ds.res[0]
+    for obj in json.loads((dive / "truth" / "objects.json").read_text())["objects"]:
+        true = np.array(obj["centroid"][:2]) + [geo["origin_easting"], geo["origin_northing"]]
+        assert min(np.hypot(*(np.array(cell) - true)) for cell in cells) <= resolution + 0.5, obj["id"]
 
 
 def test_the_contact_is_matched_to_the_database_object(flat_survey, tmp_path):
