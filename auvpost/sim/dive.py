@@ -64,7 +64,8 @@ def simulate(config: SimConfig, out: Path) -> Path:
     stage.mkdir(parents=True)
     try:
         scene = build_scene(config)
-        if config.sidescan.enabled:  # seabed out to the side-scan's reach
+        sidescan = config.sidescan.enabled and config.scene is not SceneKind.TANK  # on survey legs: the tank has none
+        if sidescan:  # seabed out to the side-scan's reach
             scene.margin = max(scene.margin, sidescan_range(config))
         if config.scene is SceneKind.TANK:
             times, world_from_head = _write_tank_log(stage / config.format.log_name(), scene, config)
@@ -80,7 +81,7 @@ def simulate(config: SimConfig, out: Path) -> Path:
         # the navigation's datum, as a vehicle's configuration declares it: places the log's frame on the Earth
         # and its side-scan driver's topic
         ingest = {"origin": [config.origin_lon, config.origin_lat]}
-        if config.sidescan.enabled and config.scene is not SceneKind.TANK:
+        if sidescan:
             ingest["custom"] = [sidescan_declaration()]
         (stage / "auvpost.yaml").write_text(yaml.safe_dump({"ingest": ingest}, sort_keys=False))
         if out.exists():

@@ -63,3 +63,14 @@ def test_a_scan_mission_that_is_not_one_is_one_line(tmp_path):
     survey.write_text("format: auvpost-mission-1\nelements:\n- {motion: track, action: mbes_survey, path: [[0, 0, -5]]}\n")
     assert_clean_error(run_cli("simulate", "--out", tmp_path / "b", "--mission", survey), "has no scan views")
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_the_tank_has_no_survey_legs_for_a_side_scan(tmp_path):
+    """--sidescan flies on survey legs; the tank has none, so its dive has no side-scan and declares none."""
+    dive = tmp_path / "tank"
+    result = run_cli("simulate", "--scene", "tank", "--out", dive, "--sidescan")
+    assert result.exit_code == 0, result.stderr
+    assert not (dive / "sidescan.xtf").exists()
+    assert "custom" not in (dive / "auvpost.yaml").read_text()
+    with DiveLog(dive) as log:
+        assert not log.topics_with(Role.SIDESCAN)
