@@ -30,7 +30,7 @@ _LOG_SUFFIXES = (".bag", ".mcap", ".db3")
 
 
 @contextlib.contextmanager
-def _malformed(topic: str, record_ns: int) -> Iterator[None]:
+def malformed(topic: str, record_ns: int) -> Iterator[None]:
     """A message whose content cannot be decoded (empty, short or inconsistent arrays) as one IngestError."""
     try:
         yield
@@ -290,7 +290,7 @@ class DiveLog:
         topic = self.topic_for(Role.NAVIGATION)
         spec = self.declared.get(topic)
         for _, msgtype, ts, msg in self.messages([topic], start=start, stop=stop):
-            with _malformed(topic, ts):
+            with malformed(topic, ts):
                 sample = custom.navigation(msg, spec) if spec else decode.navigation(msg, msgtype)
             yield sample
 
@@ -309,7 +309,7 @@ class DiveLog:
             )
         opts = self.options
         for _, mtype, ts, msg in self.messages([topic], start=start, stop=stop):
-            with _malformed(topic, ts):
+            with malformed(topic, ts):
                 if spec is not None:
                     ping = custom.profile(msg, spec, opts.returns, max_range=opts.sonar_max_range)
                 else:
@@ -330,7 +330,7 @@ class DiveLog:
         track = self.nav_track()
         tree, lever = self.tf_tree(), {}
         for i, (_, _, ts, msg) in enumerate(self.messages([topic])):
-            with _malformed(topic, ts):
+            with malformed(topic, ts):
                 ping = custom.sidescan(msg, spec, i)
                 frame = spec.frame_id or msg.header.frame_id
             if frame not in lever:
@@ -368,7 +368,7 @@ class DiveLog:
             return None
         fixes = []
         for topic, _, ts, msg in self.messages(fix_topics[:1]):
-            with _malformed(topic, ts):
+            with malformed(topic, ts):
                 fix = decode.position_fix(msg)
             if fix is not None:
                 fixes.append(fix)
@@ -388,7 +388,7 @@ class DiveLog:
         tree = TfTree()
         topics = self.topics_with(Role.TF)
         for topic, _, ts, msg in self.messages(topics):
-            with _malformed(topic, ts):
+            with malformed(topic, ts):
                 transforms = decode.transforms(msg, static=topic.rstrip("/").endswith("tf_static"))
             for tf in transforms:
                 tree.add(tf)
@@ -414,7 +414,7 @@ class DiveLog:
         found: dict[str, CameraCalibration] = {}
         wanted = [t for t in (left, right) if t]
         for topic, _, ts, msg in self.messages(wanted):
-            with _malformed(topic, ts):
+            with malformed(topic, ts):
                 found.setdefault(topic, decode.camera_info(msg))
             if len(found) == len(set(wanted)):
                 break
@@ -437,7 +437,7 @@ class DiveLog:
         tol = self.options.stereo_tolerance
         pending: dict[str, deque] = {left_topic: deque(), right_topic: deque()}
         for topic, _, ts, msg in self.messages([left_topic, right_topic], start=start, stop=stop):
-            with _malformed(topic, ts):
+            with malformed(topic, ts):
                 t = decode.stamp(msg)
             other = right_topic if topic == left_topic else left_topic
             queue = pending[other]
@@ -446,7 +446,7 @@ class DiveLog:
             if queue and abs(queue[0][0] - t) <= tol:
                 t_other, msg_other = queue.popleft()
                 lmsg, rmsg, tl, tr = (msg, msg_other, t, t_other) if topic == left_topic else (msg_other, msg, t_other, t)
-                with _malformed(f"{left_topic} / {right_topic}", ts):
+                with malformed(f"{left_topic} / {right_topic}", ts):
                     left, right = decode.image(lmsg), decode.image(rmsg)
                 yield StereoFrame(t=tl, left=left, right=right, left_calibration=left_cal, right_calibration=right_cal,
                                   dt=tr - tl)

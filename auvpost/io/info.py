@@ -8,8 +8,8 @@ import struct
 import numpy as np
 
 from auvpost.io import custom
+from auvpost.io.bag import malformed
 from auvpost.io.decode import TF_TYPE
-from auvpost.io.errors import IngestError
 from auvpost.io.msgs import typestore
 from auvpost.io.records import Role
 
@@ -99,11 +99,7 @@ class _SidescanSeen:
         self.frequencies: set[float] = set()
 
     def observe(self, msg: object) -> None:
-        try:
-            ping = custom.sidescan(msg, self.spec, self.seen)
-        except (ValueError, AttributeError, TypeError) as err:
-            raise IngestError(f"topic {self.spec.topic}: ping {self.seen} is malformed: {err}",
-                              hint="check its ingest.custom declaration against `auvpost info --json`") from None
+        ping = custom.sidescan(msg, self.spec, self.seen)
         self.seen += 1
         for side, values, reach in (("port", ping.port, ping.port_range), ("starboard", ping.starboard, ping.starboard_range)):
             self.samples[side].add(len(values))
@@ -139,7 +135,8 @@ def log_info(log) -> dict:
         st.record(rec)
         seen = sidescans.get(conn.topic)
         if seen is not None and seen.seen < SAMPLED:
-            seen.observe(reader.deserialize(raw, conn.msgtype))
+            with malformed(conn.topic, ts):
+                seen.observe(reader.deserialize(raw, conn.msgtype))
         entry = foreign.get(conn.topic)
         if entry and "suggested" in entry and entry["_seen"] < SAMPLED:
             _observe(entry, reader.deserialize(raw, conn.msgtype))

@@ -290,9 +290,10 @@ def _contact_record(number: int, line: Line, c: Contact, projection: Projection)
 
 def merge_contacts(contacts: list[dict], distance: float, projection: Projection) -> list[dict]:
     """One contact per object: looks of other pings, sides or lines within `distance` m plus half the two looks'
-    along-track extents (their footprints overlap) of a stronger one are the same object seen again. The strongest look names it (file, ping,
-    channel, sample); its height is the median of the looks whose shadow ends inside the swath (else the largest,
-    a lower bound); seen `looks` times; renumbered by score. Its place is fitted to the looks (place_object)."""
+    along-track extents (their footprints overlap) of a stronger one are the same object seen again. The strongest
+    look names it (file, ping, channel, sample); its height is the median of the looks whose shadow ends inside the
+    swath (else the largest, a lower bound); seen `looks` times; renumbered by score. Its place is fitted to the
+    looks (place_object)."""
     groups: list[list[dict]] = []
     for c in sorted(contacts, key=lambda c: -c["score"]):
         for group in groups:

@@ -73,9 +73,9 @@ def noise_floor(profiles: np.ndarray, spacing: float, altitude: np.ndarray, blan
 
 def over_structure(altitude: np.ndarray, depth: np.ndarray, along: np.ndarray, window: float) -> np.ndarray:
     """Pings whose nadir is on a structure, not the seabed: the seabed's depth (the sensor's depth plus the
-    altitude; the altitude alone where no depth is logged) shallower than its running upper quartile over `window` m
-    of track (structures only ever raise it) by over a tenth of the altitude (at least 0.5 m). Their flat-seabed geometry is wrong by the structure's
-    height, so their shadows place nothing."""
+    altitude; the altitude alone where no depth is logged) shallower than its running upper quartile over `window`
+    m of track (structures only ever raise it) by over a tenth of the altitude (at least 0.5 m). Their flat-seabed
+    geometry is wrong by the structure's height, so their shadows place nothing."""
     seabed = np.where(np.isfinite(depth), depth, 0.0) + altitude
     pings = max(3, int(round(window / max(float(np.median(along)), 1e-3))) | 1)
     known = np.isfinite(seabed)
