@@ -1,8 +1,8 @@
-"""Simulated acoustic imagers, by ray casting: a mechanical scanning sonar (one rotating beam) and a
-forward-looking imaging sonar (a fan of beams), and a side-scan. Each beam is a bundle of rays over its width and vertical aperture;
-a bin holds the echo of the rays whose range falls in it (beam pattern, incidence, speckle), over a noise floor,
-the head's ring-down and a weaker multipath echo. Also the scanning sonar's and the side-scan's driver messages,
-registered with their definitions so the log describes itself."""
+"""Simulated acoustic imagers, by ray casting: a mechanical scanning sonar (one rotating beam), a forward-looking
+imaging sonar (a fan of beams) and a side-scan. Each beam is a bundle of rays over its width and vertical
+aperture; a bin holds the echo of the rays whose range falls in it (beam pattern, incidence, speckle), over a
+noise floor, the head's ring-down and a weaker multipath echo. Also the scanning sonar's and the side-scan's
+driver messages, registered with their definitions so the log describes itself."""
 
 from __future__ import annotations
 
