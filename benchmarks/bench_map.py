@@ -2,26 +2,33 @@
 
     .venv/bin/python benchmarks/bench_map.py [DIVE]
 
-The rays are those of a simulated survey (default: the sample dive, ≥ 100,000 beams), built once through
-auvpost's ray builder (eq. 1, per-beam poses) and given to both mappers per ping, from the ping's sensor origin.
-OctoMap inserts each ping with insertPointCloud(lazy_eval=True) and one updateInnerOccupancy() at the end, its
-fastest use. Each mapper runs five times, each in a fresh process on one core (so peak memory is its own), the
-two taking turns, and its fastest run counts. Prints rays/s, peak memory and the agreement (share of voxels known
-to both with the same occupied/free state) at 0.1 m and 0.25 m; last line ratio_vs_octomap_0.1m=X (goal ≥ 30).
+The rays are those of a simulated survey (default: a 10-minute one, `simulate --duration 600 --no-photo --seed 11`),
+built once through auvpost's ray builder (eq. 1, per-beam poses) and given to both mappers per ping, from the
+ping's sensor origin. OctoMap inserts each ping with insertPointCloud(lazy_eval=True) and one
+updateInnerOccupancy() at the end, its fastest use. Kernel figure: each mapper runs five times, each in a fresh
+process on one core (so peak memory is its own), the two taking turns, and its fastest run counts; rays/s over the
+insertion alone. Agreement: over the union of the voxels either map knows (known to one only: a disagreement), and
+the occupied voxels' IoU. End to end: `auvpost map` in a fresh process (imports, numba kernels loaded from the
+cache, reading the log, the map and every product of the step) against a fresh process that reads the same log
+with auvpost's reader, inserts it into OctoMap and writes the .bt; medians of three runs, taking turns.
+Last lines: ratio_vs_octomap_0.1m=X (goal ≥ 30) and ratio_vs_octomap_0.1m_end_to_end=Y (goal ≥ 10).
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import SAMPLE  # noqa: E402
+sys.path.insert(1, str(Path(__file__).resolve().parent.parent))
+from common import REPO, ensure_dive  # noqa: E402
 
 
 def survey_rays(dive: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -112,25 +119,86 @@ def run_both(res: float, origins, ends, starts) -> tuple[dict, dict]:
     return best["auvpost"], best["octomap"]
 
 
-def agreement(ours: dict, octomap_bt: str, res: float, sample: int = 200_000) -> float:
-    """Share of voxels known to both maps that both call occupied or both call free."""
+def _keys(ijk: np.ndarray) -> np.ndarray:
+    """One int64 per voxel index (21 bits per axis, offset so that negative indices fit)."""
+    v = ijk.astype(np.int64) + (1 << 20)
+    return (v[:, 0] << 42) | (v[:, 1] << 21) | v[:, 2]
+
+
+def octomap_voxels(octomap_bt: str, res: float) -> tuple[np.ndarray, np.ndarray]:
+    """(voxel keys, occupied) of every voxel an OctoMap tree knows, its pruned leaves expanded to the resolution."""
     import pyoctomap
     tree = pyoctomap.OcTree(res)
     tree.readBinary(octomap_bt)
-    rng = np.random.default_rng(0)
-    idx = rng.choice(len(ours["ijk"]), size=min(sample, len(ours["ijk"])), replace=False)
-    same = known = 0
-    for (i, j, k), occ in zip(ours["ijk"][idx], ours["occupied"][idx]):
-        node = tree.search(((i + 0.5) * res, (j + 0.5) * res, (k + 0.5) * res))
-        if node is None:
-            continue
-        known += 1
-        same += tree.isNodeOccupied(node) == occ
-    return same / max(known, 1)
+    blocks: dict[int, list] = {}
+    for leaf in tree.begin_leafs():
+        size = leaf.getSize()
+        corner = np.asarray(leaf.getCoordinate()) - size / 2
+        blocks.setdefault(int(round(size / res)), []).append((*corner, tree.isNodeOccupied(leaf.current_node)))
+    keys, occupied = [], []
+    for cells, leaves in blocks.items():
+        arr = np.array(leaves, float)
+        first = np.round(arr[:, :3] / res).astype(np.int64)
+        offsets = np.stack(np.meshgrid(*[np.arange(cells)] * 3, indexing="ij"), -1).reshape(-1, 3)
+        ijk = (first[:, None, :] + offsets[None]).reshape(-1, 3)
+        keys.append(_keys(ijk))
+        occupied.append(np.repeat(arr[:, 3] > 0, len(offsets)))
+    return np.concatenate(keys), np.concatenate(occupied)
+
+
+def agreement(ours: dict, octomap_bt: str, res: float) -> dict[str, float]:
+    """Over the union of the voxels either map knows (a voxel known to one map only counts as a disagreement): the
+    share both call occupied or both call free; beside it the same share over the voxels known to both, and the
+    IoU of the occupied voxels."""
+    o_keys, o_occ = octomap_voxels(octomap_bt, res)
+    a_keys = _keys(ours["ijk"])
+    a_occ = ours["occupied"]
+    both, ia, io = np.intersect1d(a_keys, o_keys, assume_unique=True, return_indices=True)
+    same = int(np.sum(a_occ[ia] == o_occ[io]))
+    union = len(a_keys) + len(o_keys) - len(both)
+    occ_both = int(np.sum(a_occ[ia] & o_occ[io]))
+    occ_union = int(a_occ.sum() + o_occ.sum()) - occ_both
+    return {"union": same / union, "known_to_both": same / max(len(both), 1), "occupied_iou": occ_both / occ_union,
+            "only_auvpost": (len(a_keys) - len(both)) / union, "only_octomap": (len(o_keys) - len(both)) / union}
+
+
+def octomap_end_to_end(dive: Path, res: float, out: Path) -> None:
+    """The OctoMap user's whole job in this process: read the log's rays, insert them, write the .bt."""
+    import pyoctomap
+    origins, ends, starts = survey_rays(dive)
+    tree = pyoctomap.OcTree(res)
+    for p in range(len(origins)):
+        tree.insertPointCloud(ends[starts[p]:starts[p + 1]], origins[p], lazy_eval=True)
+    tree.updateInnerOccupancy()
+    tree.writeBinary(str(out))
+
+
+def end_to_end(dive: Path, res: float, scratch: Path) -> tuple[float, float]:
+    """Median wall seconds of END_TO_END fresh processes per mapper, taking turns: `auvpost map` (reading, rays, map,
+    elevation and information maps, detections, exports; numba kernels loaded from the cache) and the same log
+    read by auvpost's reader into OctoMap, written as .bt."""
+    auvpost_cmd = [sys.executable, "-m", "auvpost.cli.main", "--quiet", "map", str(dive), "--out", str(scratch / "ws"),
+                   "--resolution", str(res), "--force"]
+    octomap_cmd = [sys.executable, __file__, "--octomap", str(dive), str(res), str(scratch / "octomap.bt")]
+    subprocess.run(auvpost_cmd, check=True)  # fills the numba cache of a new checkout; not timed
+    times: dict[str, list[float]] = {"auvpost": [], "octomap": []}
+    for _ in range(END_TO_END):
+        for name, cmd in (("auvpost", auvpost_cmd), ("octomap", octomap_cmd)):
+            t0 = time.perf_counter()
+            subprocess.run(cmd, check=True)
+            times[name].append(time.perf_counter() - t0)
+    return float(np.median(times["auvpost"])), float(np.median(times["octomap"]))
+
+
+END_TO_END = 3
 
 
 def main() -> None:
-    dive = Path(sys.argv[1]) if len(sys.argv) > 1 else SAMPLE
+    if sys.argv[1:2] == ["--octomap"]:
+        octomap_end_to_end(Path(sys.argv[2]), float(sys.argv[3]), Path(sys.argv[4]))
+        return
+    dive = Path(sys.argv[1]) if len(sys.argv) > 1 else ensure_dive(
+        REPO / "benchmarks" / "data" / "survey600", "--duration", "600", "--no-photo", "--seed", "11")
     origins, ends, starts = survey_rays(dive)
     mean_range = float(np.mean(np.linalg.norm(ends - np.repeat(origins, np.diff(starts), axis=0), axis=1)))
     print(f"dive: {dive}  pings: {len(origins)}  rays: {len(ends)}  mean range: {mean_range:.1f} m")
@@ -141,10 +209,19 @@ def main() -> None:
         os.unlink(o["bt"])
         print(f"{res:.2f} m  auvpost {a['rays_per_s']:>11,.0f} rays/s  peak {a['peak_mb']:7.1f} MB | "
               f"OctoMap {o['rays_per_s']:>9,.0f} rays/s  peak {o['peak_mb']:7.1f} MB | "
-              f"speed-up {a['rays_per_s'] / o['rays_per_s']:5.1f}x  agreement {100 * agree:.2f} %")
+              f"speed-up {a['rays_per_s'] / o['rays_per_s']:5.1f}x")
+        print(f"          agreement over the union of known voxels {100 * agree['union']:.2f} % "
+              f"(known to auvpost only {100 * agree['only_auvpost']:.2f} %, to OctoMap only "
+              f"{100 * agree['only_octomap']:.2f} %), over the voxels known to both {100 * agree['known_to_both']:.2f} %, "
+              f"occupied IoU {agree['occupied_iou']:.3f}")
         if res == 0.1:
             ratio = a["rays_per_s"] / o["rays_per_s"]
+    with tempfile.TemporaryDirectory() as scratch:
+        ours, theirs = end_to_end(dive, 0.1, Path(scratch))
+    print(f"end to end at 0.10 m, fresh processes (median of {END_TO_END}): auvpost map {ours:.1f} s, "
+          f"OctoMap {theirs:.1f} s")
     print(f"ratio_vs_octomap_0.1m={ratio:.2f}")
+    print(f"ratio_vs_octomap_0.1m_end_to_end={theirs / ours:.2f}")
 
 
 if __name__ == "__main__":

@@ -1,161 +1,209 @@
-"""Maximum cliques of a dense boolean graph: branch and bound with greedy colouring bounds (Tomita's MCQ),
-one sub-problem per vertex over its later neighbours, compiled with numba."""
+"""Maximum cliques of a graph held as packed bit rows: branch and bound with greedy colouring bounds computed on bit
+sets (San Segundo's BBMC, after Tomita's MCQ), one sub-problem per vertex over its neighbours taken before it,
+compiled with numba. Bit rows make a colour class one AND-NOT per word instead of a test per vertex pair."""
 
 from __future__ import annotations
 
 import numba
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
+
+
+@intrinsic
+def _popcount(typingctx, x):
+    """Set bits of a uint64 (LLVM's ctpop: one instruction)."""
+    def codegen(context, builder, signature, args):
+        return builder.ctpop(args[0])
+    return types.uint64(types.uint64), codegen
+
+
+@intrinsic
+def _lowest_bit(typingctx, x):
+    """Index of the lowest set bit of a non-zero uint64 (LLVM's cttz)."""
+    def codegen(context, builder, signature, args):
+        return builder.cttz(args[0], ir.Constant(ir.IntType(1), 1))
+    return types.uint64(types.uint64), codegen
+
+
+def pack(adj: np.ndarray) -> np.ndarray:
+    """Bit rows (n, ⌈n/64⌉) uint64 of a boolean adjacency matrix: bit b of word w of row v is the edge v–(64 w + b)."""
+    n = adj.shape[0]
+    words = max(1, -(-n // 64))
+    bits = np.zeros((n, 8 * words), np.uint8)
+    bits[:, : -(-n // 8)] = np.packbits(np.asarray(adj, np.bool_), axis=1, bitorder="little")
+    return bits.view("<u8").astype(np.uint64, copy=False)
 
 
 @numba.njit(cache=True)
-def _colour_sort(adj, cand, n):
-    """Greedy colouring of cand[:n]: returns the vertices ordered by colour and each one's colour (1-based)."""
-    order = np.empty(n, np.int64)
-    colours = np.empty(n, np.int64)
-    uncoloured = cand[:n].copy()
-    left = n
-    k = 0
+def _count(row, lo, hi):
+    c = 0
+    for w in range(lo, hi):
+        c += _popcount(row[w])
+    return c
+
+
+@numba.njit(cache=True)
+def _colour_sort(rows, cand, lo, hi, kmin, order, colours, at, scratch):
+    """Greedy colouring of the bit set cand[lo:hi] in vertex order; writes the vertices of colour ≥ kmin and their
+    colours (1-based) to order[at:], colours[at:] (those below kmin cannot reach the bound and are never branched
+    on); returns how many were written. Stops as soon as no vertex left can reach colour kmin."""
+    u = scratch[0]
+    q = scratch[1]
+    u[lo:hi] = cand[lo:hi]
+    k = at
     colour = 0
-    while left > 0:
+    first = lo
+    left = _count(u, lo, hi)
+    while True:
+        while first < hi and u[first] == 0:
+            first += 1
+        if first == hi or colour + left < kmin:  # even a colour each for the rest would not reach kmin
+            return k - at
         colour += 1
-        cls = np.empty(left, np.int64)
-        ncls = 0
-        rest = np.empty(left, np.int64)
-        nrest = 0
-        for a in range(left):
-            v = uncoloured[a]
-            ok = True
-            for b in range(ncls):
-                if adj[v, cls[b]]:
-                    ok = False
-                    break
-            if ok:
-                cls[ncls] = v
-                ncls += 1
-            else:
-                rest[nrest] = v
-                nrest += 1
-        for b in range(ncls):
-            order[k] = cls[b]
-            colours[k] = colour
-            k += 1
-        uncoloured[:nrest] = rest[:nrest]
-        left = nrest
-    return order, colours
+        q[first:hi] = u[first:hi]
+        w = first
+        while True:
+            while w < hi and q[w] == 0:
+                w += 1
+            if w == hi:
+                break
+            b = _lowest_bit(q[w])
+            v = w * 64 + np.int64(b)
+            bit = np.uint64(1) << b
+            u[w] &= ~bit
+            left -= 1
+            row = rows[v]
+            for x in range(w, hi):
+                q[x] &= ~row[x]
+            q[w] &= ~bit
+            if colour >= kmin:
+                order[k] = v
+                colours[k] = colour
+                k += 1
 
 
 @numba.njit(cache=True)
-def _push(buf_order, buf_colours, used, order, colours, n):
-    """Append a level's ordered candidates and colours to the stack buffers (grown as needed); returns them."""
-    if used + n > len(buf_order):
-        grown = max(2 * len(buf_order), used + n)
-        o, c = np.empty(grown, np.int64), np.empty(grown, np.int64)
-        o[:used], c[:used] = buf_order[:used], buf_colours[:used]
-        buf_order, buf_colours = o, c
-    buf_order[used:used + n] = order[:n]
-    buf_colours[used:used + n] = colours[:n]
-    return buf_order, buf_colours
+def _record(clique, s, best_size, found, n_found, max_found):
+    if s > best_size[0]:
+        best_size[0] = s
+        n_found[0] = 0
+    if s == best_size[0] and n_found[0] < max_found:
+        found[n_found[0], :s] = clique[:s]
+        n_found[0] += 1
 
 
 @numba.njit(cache=True)
-def _expand(adj, clique, size0, cand, n0, best, best_size, found, n_found, max_found, equal):
-    """Grow `clique[:size0]` from `cand[:n0]`; records cliques larger than best_size (or equal, with `equal`).
-    Depth-first with an explicit stack of levels (each: its candidates in colour order, and the next one to try)
-    rather than recursion, which numba cannot cache on disk."""
-    nv = adj.shape[0]
-    start = np.empty(nv + 2, np.int64)  # per level: offset of its candidates in the buffers
-    pos = np.empty(nv + 2, np.int64)  # per level: the index of the next candidate to try (from the last)
-    order, colours = _colour_sort(adj, cand, n0)
-    buf_order, buf_colours = _push(np.empty(4 * n0 + 16, np.int64), np.empty(4 * n0 + 16, np.int64), 0, order, colours, n0)
-    top, used = 0, n0
-    start[0], pos[0] = 0, n0 - 1
+def _expand(rows, clique, hi, best_size, found, n_found, max_found, sets, order, colours, scratch, start, pos):
+    """Grow clique[0] (one vertex) from the bit set sets[0] (within words [0, hi)). Depth first with an explicit
+    stack of levels (each: its candidate set, its vertices in colour order and the next one to try) rather than
+    recursion, which numba cannot cache on disk. A branch is cut when its size plus the candidate's colour cannot
+    reach the best size (cliques as large as the best are all kept)."""
+    n = _colour_sort(rows, sets[0], 0, hi, best_size[0] - 1, order, colours, 0, scratch)
+    top = 0
+    start[0], pos[0] = 0, n - 1
+    used = n
     while top >= 0:
         idx = pos[top]
-        size = size0 + top
-        if idx < 0 or size + buf_colours[start[top] + idx] < best_size[0] or (
-                size + buf_colours[start[top] + idx] == best_size[0] and not equal):
-            used = start[top]  # this level is done (or bounded): back to the one above
+        s = top + 1  # clique[:s] is the clique of this level
+        if idx < 0 or s + colours[start[top] + idx] < best_size[0]:
+            used = start[top]
             top -= 1
             continue
         pos[top] = idx - 1
-        v = buf_order[start[top] + idx]
-        clique[size] = v
-        new = np.empty(idx, np.int64)
-        m = 0
-        for a in range(idx):
-            u = buf_order[start[top] + a]
-            if adj[v, u]:
-                new[m] = u
-                m += 1
-        if m == 0:
-            s = size + 1
-            if s > best_size[0]:
-                best_size[0] = s
-                best[:s] = clique[:s]
-                n_found[0] = 0
-            if s == best_size[0] and equal and n_found[0] < max_found:
-                found[n_found[0], :s] = clique[:s]
-                n_found[0] += 1
-        else:
-            order, colours = _colour_sort(adj, new, m)
-            buf_order, buf_colours = _push(buf_order, buf_colours, used, order, colours, m)
-            top += 1
-            start[top], pos[top] = used, m - 1
-            used += m
+        v = order[start[top] + idx]
+        clique[s] = v
+        cur = sets[top]
+        nxt = sets[top + 1]
+        row = rows[v]
+        empty = True
+        for w in range(hi):
+            x = cur[w] & row[w]
+            nxt[w] = x
+            if x != 0:
+                empty = False
+        cur[v >> 6] &= ~(np.uint64(1) << np.uint64(v & 63))
+        if empty:
+            if s + 1 >= best_size[0]:
+                _record(clique, s + 1, best_size, found, n_found, max_found)
+            continue
+        m = _colour_sort(rows, nxt, 0, hi, best_size[0] - s - 1, order, colours, used, scratch)
+        top += 1
+        start[top], pos[top] = used, m - 1
+        used += m
 
 
 @numba.njit(cache=True)
-def _max_cliques(adj, min_size, max_found, equal):
-    nv = adj.shape[0]
-    degree = np.zeros(nv, np.int64)
-    for v in range(nv):
-        for u in range(nv):
-            if adj[v, u]:
-                degree[v] += 1
-    order = np.argsort(degree)  # low degree first: each vertex's later neighbours form a small sub-problem
-    rank = np.empty(nv, np.int64)
-    for k in range(nv):
-        rank[order[k]] = k
-    best = np.zeros(nv + 1, np.int64)
+def _by_degree(rows, n):
+    """The graph renumbered by falling degree (rank 0: the highest), rank → original vertex, and the degrees."""
+    words = rows.shape[1]
+    degree = np.zeros(n, np.int64)
+    for v in range(n):
+        degree[v] = _count(rows[v], 0, words)
+    order = np.argsort(-degree, kind="mergesort")
+    rank = np.empty(n, np.int64)
+    for r in range(n):
+        rank[order[r]] = r
+    ranked = np.zeros_like(rows)
+    for r in range(n):
+        row = rows[order[r]]
+        for w in range(words):
+            x = row[w]
+            while x != 0:
+                b = _lowest_bit(x)
+                x &= x - np.uint64(1)
+                u = rank[w * 64 + np.int64(b)]
+                ranked[r, u >> 6] |= np.uint64(1) << np.uint64(u & 63)
+    return ranked, order, degree[order]
+
+
+@numba.njit(cache=True)
+def _max_cliques(rows, n, min_size, max_found):
+    """Vertices are taken by falling degree, each with its neighbours taken before it: renumbered so, those are a
+    prefix of the bit row, and every set of its sub-problem lies in the row's first words."""
+    ranked, order_v, degree = _by_degree(rows, n)
+    max_degree = max(1, degree[0]) if n else 1
     best_size = np.array([min_size - 1], np.int64)
-    found = np.zeros((max_found, nv + 1), np.int64)
+    found = np.zeros((max_found, max_degree + 2), np.int64)
     n_found = np.zeros(1, np.int64)
-    clique = np.zeros(nv + 1, np.int64)
-    for k in range(nv - 1, -1, -1):
-        v = order[k]
-        if degree[v] + 1 < best_size[0]:
-            continue
-        cand = np.empty(degree[v], np.int64)
-        m = 0
-        for u in range(nv):
-            if adj[v, u] and rank[u] > k:
-                cand[m] = u
-                m += 1
-        if m + 1 < best_size[0] or (m + 1 == best_size[0] and not equal):
-            continue
-        clique[0] = v
+    clique = np.zeros(max_degree + 2, np.int64)
+    sets = np.zeros((max_degree + 2, rows.shape[1]), np.uint64)
+    # a vertex appears at most once per level and the levels are nested subsets: (depth · degree) bounds the stack
+    order = np.empty((max_degree + 2) * (max_degree + 1), np.int64)
+    colours = np.empty_like(order)
+    scratch = np.zeros((2, rows.shape[1]), np.uint64)
+    start = np.empty(max_degree + 3, np.int64)  # per level: where its vertices begin in order / colours
+    pos = np.empty(max_degree + 3, np.int64)  # per level: the next of its vertices to try (from the last)
+    for r in range(n):
+        if degree[r] + 1 < best_size[0]:
+            break  # degrees only fall from here
+        hi = (r >> 6) + 1
+        cand = sets[0]
+        cand[:hi] = ranked[r, :hi]
+        cand[hi - 1] &= (np.uint64(1) << np.uint64(r & 63)) - np.uint64(1)  # the vertices before r only
+        m = _count(cand, 0, hi)
+        clique[0] = r
         if m == 0:
-            if 1 > best_size[0]:
-                best_size[0] = 1
-                best[0] = v
-            if equal and best_size[0] == 1 and n_found[0] < max_found:
-                found[n_found[0], 0] = v
-                n_found[0] += 1
-            continue
-        _expand(adj, clique, 1, cand, m, best, best_size, found, n_found, max_found, equal)
-    return best[: best_size[0]], found[: n_found[0]], best_size[0]
+            if 1 >= best_size[0]:
+                _record(clique, 1, best_size, found, n_found, max_found)
+        elif m + 1 >= best_size[0]:
+            _expand(ranked, clique, hi, best_size, found, n_found, max_found, sets, order, colours, scratch, start, pos)
+    out = found[: n_found[0]].copy()
+    for f in range(n_found[0]):
+        for c in range(best_size[0]):
+            out[f, c] = order_v[found[f, c]]
+    return out, best_size[0]
 
 
-def maximum_cliques(adj: np.ndarray, *, min_size: int = 1, max_found: int = 16) -> list[np.ndarray]:
-    """All maximum cliques (vertex index arrays) of the symmetric boolean adjacency matrix, up to max_found;
-    an empty list when none reaches min_size."""
-    adj = np.ascontiguousarray(adj, np.bool_)
-    if adj.shape[0] == 0:
+def maximum_cliques(rows: np.ndarray, *, min_size: int = 1, max_found: int = 16) -> list[np.ndarray]:
+    """All maximum cliques (sorted vertex index arrays) of the symmetric graph in bit rows (see `pack`), up to
+    max_found; an empty list when none reaches min_size."""
+    rows = np.ascontiguousarray(rows, np.uint64)
+    if rows.shape[0] == 0:
         return []
-    # one pass that keeps every clique of the largest size found so far (a larger one starts the list again)
-    best, found, size = _max_cliques(adj, min_size, max_found, True)
-    if size < min_size or len(best) == 0:
+    found, size = _max_cliques(rows, rows.shape[0], min_size, max_found)
+    if size < min_size:
         return []
-    cliques = [np.sort(row[:size]) for row in found] or [np.sort(best)]
-    unique = {tuple(c) for c in cliques}
+    unique = {tuple(np.sort(row[:size])) for row in found}
     return [np.array(c) for c in sorted(unique)]

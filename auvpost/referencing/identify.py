@@ -6,8 +6,10 @@ Two methods give the same answer wherever the exhaustive one finishes:
   then each point identified from the pairs of equal distances it takes part in; with a budget of checks.
 - `identify_clique`: candidate correspondences (cloud point, CP) as graph vertices, joined where the two
   distances agree within their tolerance; the maximum clique is the largest coherent assignment. Then a
-  re-inclusion pass adds CPs whose predicted position (from the fitted pose) has a cloud point within 4 σ.
-Symmetric models have several equally large assignments: all are returned and the result is flagged ambiguous.
+  re-inclusion pass adds CPs whose predicted position (from the fitted pose) has a cloud point within 4 σ, and
+  resolves equally large assignments that differ in one or two CPs by the pose of the pairs they share.
+Symmetric models have several equally large assignments with little in common: all are returned and the result
+is flagged ambiguous.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from auvpost.referencing.pose import fit_rigid
 
 K_SIGMA = 3.0  # distances agree within K_SIGMA standard deviations
 REINCLUDE_GATE = 4.03  # Mahalanobis radius of re-inclusion: 99.9 % of a 3-D Gaussian lies within
+MAX_CONTESTED = 2  # equally large assignments differing in at most this many pairs are resolved by their pose
 
 
 @dataclass
@@ -61,25 +64,37 @@ def _distances(p: np.ndarray) -> np.ndarray:
 
 @numba.njit(cache=True)
 def consistency_graph(dc: np.ndarray, dm: np.ndarray, tol: np.ndarray, allowed: np.ndarray) -> np.ndarray:
-    """Adjacency of the correspondences: vertex j·N + i is cloud point j ↔ CP i (if allowed[j, i]); two
-    vertices are joined when they differ in both points and |d(c_j, c_k) − d(p_i, p_l)| ≤ tol[j, k]."""
+    """Adjacency of the correspondences as bit rows (see clique.pack): vertex j·N + i is cloud point j ↔ CP i (if
+    allowed[j, i]); two vertices are joined when they differ in both points and |d(c_j, c_k) − d(p_i, p_l)| ≤ tol[j, k].
+    Each CP's distances are sorted once, so a cloud pair visits only the CP pairs within its tolerance."""
     m, n = dc.shape[0], dm.shape[0]
-    adj = np.zeros((m * n, m * n), np.bool_)
+    nv = m * n
+    rows = np.zeros((nv, max(1, (nv + 63) // 64)), np.uint64)
+    by_distance = np.empty((n, n), np.int64)
+    sorted_dm = np.empty((n, n))
+    for i in range(n):
+        by_distance[i] = np.argsort(dm[i])
+        sorted_dm[i] = dm[i][by_distance[i]]
     for j in range(m):
         for k in range(j + 1, m):
             d, t = dc[j, k], tol[j, k]
             for i in range(n):
                 if not allowed[j, i]:
                     continue
-                for l in range(n):
-                    if i != l and allowed[k, l] and abs(d - dm[i, l]) <= t:
-                        adj[j * n + i, k * n + l] = True
-                        adj[k * n + l, j * n + i] = True
-    return adj
+                a = j * n + i
+                q = np.searchsorted(sorted_dm[i], d - t)
+                while q < n and sorted_dm[i, q] <= d + t:
+                    l = by_distance[i, q]
+                    q += 1
+                    if l != i and allowed[k, l]:
+                        b = k * n + l
+                        rows[a, b >> 6] |= np.uint64(1) << np.uint64(b & 63)
+                        rows[b, a >> 6] |= np.uint64(1) << np.uint64(a & 63)
+    return rows
 
 
 @numba.njit(cache=True)
-def orient_graph(adj: np.ndarray, diff: np.ndarray, info: np.ndarray, model: np.ndarray, gate2: float) -> None:
+def orient_graph(rows: np.ndarray, diff: np.ndarray, info: np.ndarray, model: np.ndarray, gate2: float) -> None:
     """Keep only the edges whose cloud vector c_k − c_j, rotated into the model frame (diff[j, k]), equals the model
     vector p_l − p_i within the Mahalanobis gate (info[j, k]: its information matrix)."""
     n = model.shape[0]
@@ -87,9 +102,11 @@ def orient_graph(adj: np.ndarray, diff: np.ndarray, info: np.ndarray, model: np.
     for j in range(m):
         for k in range(j + 1, m):
             for i in range(n):
+                a = j * n + i
                 for l in range(n):
-                    a, b = j * n + i, k * n + l
-                    if not adj[a, b]:
+                    b = k * n + l
+                    bit_b = np.uint64(1) << np.uint64(b & 63)
+                    if rows[a, b >> 6] & bit_b == 0:
                         continue
                     r0 = diff[j, k, 0] - (model[l, 0] - model[i, 0])
                     r1 = diff[j, k, 1] - (model[l, 1] - model[i, 1])
@@ -98,8 +115,8 @@ def orient_graph(adj: np.ndarray, diff: np.ndarray, info: np.ndarray, model: np.
                          + r1 * (info[j, k, 1, 0] * r0 + info[j, k, 1, 1] * r1 + info[j, k, 1, 2] * r2)
                          + r2 * (info[j, k, 2, 0] * r0 + info[j, k, 2, 1] * r1 + info[j, k, 2, 2] * r2))
                     if q > gate2:
-                        adj[a, b] = False
-                        adj[b, a] = False
+                        rows[a, b >> 6] &= ~bit_b
+                        rows[b, a >> 6] &= ~(np.uint64(1) << np.uint64(a & 63))
 
 
 ORIENT_GATE2 = 14.16  # χ²(3) at 99.7 %: the 3-σ gate of a 3-D vector
@@ -143,6 +160,12 @@ def identify_clique(model: np.ndarray, cloud: np.ndarray, *, cov: np.ndarray | N
             assignments.append(pairs)
     assignments.sort(key=lambda a: (-len(a), sorted(a.items())))
     top = [a for a in assignments if len(a) == len(assignments[0])] if assignments else []
+    if reinclude and len(top) > 1:
+        # equally large assignments that differ in a CP or two (a stray point as close to a CP's place as its
+        # own): the pairs they share fix the pose, which then picks the nearer point for each contested CP
+        common = dict(set.intersection(*(set(a.items()) for a in top)))
+        if len(common) >= max(3, len(top[0]) - MAX_CONTESTED):
+            top = [_reinclude(model, cloud, common, cov, sigma)]
     return Identification(top, True, time.perf_counter() - t0)
 
 

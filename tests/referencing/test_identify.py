@@ -10,16 +10,25 @@ from scipy.spatial.transform import Rotation
 from auvpost.referencing.identify import identify_clique, identify_exhaustive
 
 
-def scene(seed: int, n: int, m: int, *, hidden: float = 0.25, sigma: float = 0.01):
-    """A model of n CPs, seen from a random pose with noise σ, some CPs hidden, the rest of m points outliers.
-    Returns (model, cloud, truth: cloud index → CP index)."""
+def scene(seed: int, n: int, m: int, *, hidden: float = 0.25, sigma: float = 0.01, twin: float = 0.0):
+    """A model of n CPs, seen from a random pose with noise σ, some CPs hidden, the rest of m points outliers;
+    with twin > 0 a second, identical object stands 3–4 m beside the first with that share of its CPs in view (a
+    structured outlier: every distance among them matches the model). Returns (model, cloud, truth: cloud index →
+    CP index of the first object)."""
     rng = np.random.default_rng(seed)
     model = rng.uniform(-1.0, 1.0, (n, 3))
     rot, t = Rotation.random(random_state=rng).as_matrix(), rng.uniform(-2, 2, 3)
     visible = np.flatnonzero(rng.random(n) > hidden)[:m]
     pts = (model[visible] - t) @ rot + rng.normal(0, sigma, (len(visible), 3))
-    outliers = rng.uniform(-1.5, 1.5, (m - len(visible), 3)) @ rot
-    cloud = np.vstack([pts, outliers])
+    twins = np.empty((0, 3))
+    if twin > 0:
+        twin_cps = rng.permutation(n)[: min(int(round(twin * n)), m - len(visible))]
+        shift = rng.normal(size=3)
+        shift *= rng.uniform(3.0, 4.0) / np.linalg.norm(shift)
+        twin_rot = Rotation.random(random_state=rng).as_matrix()
+        twins = (model[twin_cps] @ twin_rot.T + shift - t) @ rot + rng.normal(0, sigma, (len(twin_cps), 3))
+    outliers = rng.uniform(-1.5, 1.5, (m - len(visible) - len(twins), 3)) @ rot
+    cloud = np.vstack([pts, twins, outliers])
     perm = rng.permutation(m)
     cloud = cloud[perm]
     inverse = np.argsort(perm)
@@ -83,3 +92,24 @@ def test_prior_mask_limits_the_correspondences():
     forbidden[j0, truth[j0]] = False
     without = identify_clique(model, cloud, sigma=0.01, allowed=forbidden, reinclude=False)
     assert (j0, truth[j0]) not in without.best.items()
+
+
+def test_assignments_that_differ_in_one_cp_are_resolved_by_their_pose():
+    # a frame of bench_reference's N = 20, M = 200 cell where stray points are as coherent with the others as two
+    # CPs' own points: maximum cliques that share all but those pairs
+    model, cloud, truth = scene(22_006, 20, 200)
+    cliques = identify_clique(model, cloud, sigma=0.01, reinclude=False)
+    assert cliques.ambiguous
+    shared = set.intersection(*(set(a.items()) for a in cliques.assignments))
+    assert len(shared) == len(cliques.assignments[0]) - 2
+    got = identify_clique(model, cloud, sigma=0.01)
+    assert not got.ambiguous and got.best == truth
+
+
+def test_a_second_identical_object_in_view_is_not_taken_for_the_first():
+    wrong = 0
+    for seed in range(20):
+        model, cloud, truth = scene(seed, 20, 60, twin=0.4)
+        got = identify_clique(model, cloud, sigma=0.01)
+        wrong += got.ambiguous or got.best != truth
+    assert wrong == 0
