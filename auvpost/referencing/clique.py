@@ -38,10 +38,10 @@ def pack(adj: np.ndarray) -> np.ndarray:
 
 @numba.njit(cache=True)
 def _count(row, lo, hi):
-    c = 0
-    for w in range(lo, hi):
+    c = np.uint64(0)
+    for w in range(np.uint64(lo), np.uint64(hi)):
         c += _popcount(row[w])
-    return c
+    return np.int64(c)
 
 
 @numba.njit(cache=True)
@@ -75,7 +75,7 @@ def _colour_sort(rows, cand, lo, hi, kmin, order, colours, at, scratch):
             u[w] &= ~bit
             left -= 1
             row = rows[v]
-            for x in range(w, hi):
+            for x in range(np.uint64(w), np.uint64(hi)):  # unsigned: no wraparound test, so LLVM vectorises it
                 q[x] &= ~row[x]
             q[w] &= ~bit
             if colour >= kmin:
@@ -117,12 +117,12 @@ def _expand(rows, clique, hi, best_size, found, n_found, max_found, sets, order,
         cur = sets[top]
         nxt = sets[top + 1]
         row = rows[v]
-        empty = True
-        for w in range(hi):
+        any_left = np.uint64(0)
+        for w in range(np.uint64(hi)):
             x = cur[w] & row[w]
             nxt[w] = x
-            if x != 0:
-                empty = False
+            any_left |= x
+        empty = any_left == 0
         cur[v >> 6] &= ~(np.uint64(1) << np.uint64(v & 63))
         if empty:
             if s + 1 >= best_size[0]:
