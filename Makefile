@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 # The exact versions the suite was last green with; pyproject.toml keeps the lower bounds for library users.
 LOCK := requirements.lock
 
-.PHONY: demo test bench lock clean-venv
+.PHONY: demo test bench accuracy lock clean-venv
 
 # A new venv whenever the lock or pyproject.toml changes, installed from the lock only (pip, setuptools included),
 # so that `pip freeze --all` equals the lock (tests/test_lock.py checks it).
@@ -45,6 +45,11 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_reconstruct.py
 	$(BIN)/python benchmarks/bench_memory.py
 	$(BIN)/python benchmarks/bench_report.py
+
+# The held-out accuracy set: six simulated dives through map, reference and reconstruct → docs/accuracy.md (about
+# an hour on 2 cores; the dives and workspaces stay in benchmarks/data/accuracy/)
+accuracy: $(STAMP)
+	$(BIN)/python benchmarks/accuracy.py
 
 clean-venv:
 	rm -rf $(VENV)

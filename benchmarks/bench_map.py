@@ -159,7 +159,8 @@ def agreement(ours: dict, octomap_bt: str, res: float) -> dict[str, float]:
     occ_both = int(np.sum(a_occ[ia] & o_occ[io]))
     occ_union = int(a_occ.sum() + o_occ.sum()) - occ_both
     return {"union": same / union, "known_to_both": same / max(len(both), 1), "occupied_iou": occ_both / occ_union,
-            "only_auvpost": (len(a_keys) - len(both)) / union, "only_octomap": (len(o_keys) - len(both)) / union}
+            "only_auvpost": (len(a_keys) - len(both)) / union, "only_octomap": (len(o_keys) - len(both)) / union,
+            "known": (len(a_keys), len(o_keys), len(both))}
 
 
 def octomap_end_to_end(dive: Path, res: float, out: Path) -> None:
@@ -210,7 +211,8 @@ def main() -> None:
         print(f"{res:.2f} m  auvpost {a['rays_per_s']:>11,.0f} rays/s  peak {a['peak_mb']:7.1f} MB | "
               f"OctoMap {o['rays_per_s']:>9,.0f} rays/s  peak {o['peak_mb']:7.1f} MB | "
               f"speed-up {a['rays_per_s'] / o['rays_per_s']:5.1f}x")
-        print(f"          agreement over the union of known voxels {100 * agree['union']:.2f} % "
+        print(f"          known voxels: auvpost {agree['known'][0]:,}, OctoMap {agree['known'][1]:,}, both "
+              f"{agree['known'][2]:,}; agreement over their union {100 * agree['union']:.2f} % "
               f"(known to auvpost only {100 * agree['only_auvpost']:.2f} %, to OctoMap only "
               f"{100 * agree['only_octomap']:.2f} %), over the voxels known to both {100 * agree['known_to_both']:.2f} %, "
               f"occupied IoU {agree['occupied_iou']:.3f}")

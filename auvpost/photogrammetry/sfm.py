@@ -165,6 +165,8 @@ def _run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_pri
     if not models:
         raise ReconstructionError("SfM registered no images", hint="check the overlap of the images and their texture")
     rec = max(models.values(), key=lambda r: r.num_reg_images())
+    if images.stereo and images.right_from_left is not None:
+        _restore_rig_scale(rec, float(np.linalg.norm(images.right_from_left[:3, 3])))
     poses = {}
     for im in rec.images.values():
         if im.has_pose and im.name.startswith("left/"):
@@ -174,6 +176,28 @@ def _run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_pri
             poses[im.name[5:]] = np.linalg.inv(m)
     return SparseModel(rec, poses, rec.num_reg_images(), len(names), seconds,
                        metric=images.right_from_left is not None or priors is not None)
+
+
+def _centres(rec: pycolmap.Reconstruction) -> dict[str, np.ndarray]:
+    out = {}
+    for im in rec.images.values():
+        if im.has_pose:
+            cam_from_world = im.cam_from_world() if callable(im.cam_from_world) else im.cam_from_world
+            out[im.name] = cam_from_world.inverse().translation
+    return out
+
+
+def _restore_rig_scale(rec: pycolmap.Reconstruction, baseline: float) -> None:
+    """Scale the model so that its stereo pairs are the calibrated baseline apart. COLMAP aligns a model to its
+    position priors by a similarity, which scales the rig with it (its baseline then stays fixed in the bundle
+    adjustment): 3 % long on a held-out dive. The scale is about the cameras' centroid, which the priors placed."""
+    centres = _centres(rec)
+    pairs = [(centres[n], centres["left/" + n[6:]]) for n in centres if n.startswith("right/") and "left/" + n[6:] in centres]
+    if not pairs or baseline <= 0:
+        return
+    scale = baseline / float(np.median([np.linalg.norm(r - left) for r, left in pairs]))
+    c0 = np.mean(list(centres.values()), axis=0)
+    rec.transform(pycolmap.Sim3d(scale, pycolmap.Rotation3d(np.eye(3)), (1.0 - scale) * c0))
 
 
 def similarity(src: np.ndarray, dst: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:

@@ -72,16 +72,19 @@ class ScanConfig:
     turn_radius: float = 0.0  # m; 0: the scanning vehicle hovers (Girona 500 in Palomeras 2019)
     candidates: int = 120  # viewpoints sampled per iteration
     max_views: int = 40
-    target_coverage: float = 0.9  # stop when this share of the surface is seen
-    w_d: float = 0.1  # distance term weight (near is better)
-    w_f: float = 0.8  # frontier: unknown voxels revealed
+    min_gain: float = 0.1  # stop when the best view would reveal less than this share of the first one's unknown
+    # the weights were tuned on the breakwater's seeds 3 and 4 for coverage per metre travelled (w_d 0.1 crossed
+    # the site for every view: 91 % at 300 m on seed 3, against 96 % now); held-out seeds 5-7 reach 95-98 %
+    # (benchmarks/bench_nbv.py)
+    w_d: float = 0.4  # distance term weight (near is better)
+    w_f: float = 0.5  # frontier: unknown voxels revealed
     w_ct: float = 0.1  # contour following: occupied surface seen
     rays_h: int = 48  # scanner rays per view, horizontal × vertical
     rays_v: int = 32
     seed: int = 0
 
     def __post_init__(self) -> None:
-        check_options(self, positive=("resolution", "candidates", "max_views", "target_coverage", "rays_h", "rays_v"),
+        check_options(self, positive=("resolution", "candidates", "max_views", "min_gain", "rays_h", "rays_v"),
                       non_negative=("safety_distance", "turn_radius", "w_d", "w_f", "w_ct"))
 
 

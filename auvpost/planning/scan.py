@@ -286,14 +286,20 @@ class NextBestView:
 
     def run(self, start: np.ndarray, heading: float, observe: Callable[[View], None],
             coverage: Callable[[], float] | None = None) -> tuple[list[View], list[np.ndarray], list[ScanRecord]]:
+        """Views until the best candidate would reveal less than min_gain of what the best first one would, or
+        max_views. `coverage` (a score in simulation) is only recorded after each view: nothing the loop decides
+        depends on it."""
         sc = self.config.scan
         here, h = np.asarray(start, float), float(heading)
         views, legs, length = [], [], 0.0
         history = [ScanRecord(0, 0.0, coverage() if coverage else None, 0)]
+        first_gain = None
         while len(views) < sc.max_views:
-            if coverage is not None and history[-1].coverage >= sc.target_coverage:
-                break
             ranked = self.score(here, self.candidates())
+            gain = max((v.frontier for v in ranked), default=0)
+            first_gain = gain if first_gain is None else first_gain
+            if gain == 0 or gain < sc.min_gain * first_gain:
+                break  # diminishing returns: no view left would reveal much of the unknown
             chosen = None
             for view in ranked[:10]:
                 if view.frontier == 0 and view.contour == 0:

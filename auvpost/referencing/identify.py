@@ -6,7 +6,7 @@ Two methods give the same answer wherever the exhaustive one finishes:
   then each point identified from the pairs of equal distances it takes part in; with a budget of checks.
 - `identify_clique`: candidate correspondences (cloud point, CP) as graph vertices, joined where the two
   distances agree within their tolerance; the maximum clique is the largest coherent assignment. Then a
-  re-inclusion pass adds CPs whose predicted position (from the fitted pose) has a cloud point within 4 σ, and
+  re-inclusion pass adds CPs whose predicted position (from the fitted pose) has one cloud point within 4 σ, and
   resolves equally large assignments that differ in one or two CPs by the pose of the pairs they share.
 Symmetric models have several equally large assignments with little in common: all are returned and the result
 is flagged ambiguous.
@@ -170,8 +170,9 @@ def identify_clique(model: np.ndarray, cloud: np.ndarray, *, cov: np.ndarray | N
 
 
 def _reinclude(model, cloud, pairs, cov, sigma):
-    """Fit on the clique, then add each unassigned CP whose predicted position has an unassigned cloud point
-    within the re-inclusion gate (nearest first); repeated while it adds points."""
+    """Fit on the clique, then add each unassigned CP whose predicted position has exactly one unassigned cloud
+    point within the re-inclusion gate, which no other unassigned CP's gate holds (two candidates, or a point two
+    CPs could claim, are left out: a guess there is how a wrong pair gets in); repeated while it adds points."""
     while True:
         j_idx = np.array(list(pairs))
         i_idx = np.array([pairs[j] for j in j_idx])
@@ -181,23 +182,20 @@ def _reinclude(model, cloud, pairs, cov, sigma):
             return pairs
         predicted = (model - pose.t) @ pose.R  # model points in the cloud's frame
         free_j = np.array([j for j in range(len(cloud)) if j not in pairs], dtype=int)
-        free_i = [i for i in range(len(model)) if i not in pairs.values()]
-        added = False
-        for i in free_i:
-            if free_j.size == 0:
-                break
-            d = cloud[free_j] - predicted[i]
-            if cov is not None:
-                md = np.sqrt(np.einsum("na,nab,nb->n", d, np.linalg.inv(cov[free_j]), d))
-            else:
-                md = np.linalg.norm(d, axis=1) / sigma
-            k = int(np.argmin(md))
-            if md[k] <= REINCLUDE_GATE:
-                pairs = {**pairs, int(free_j[k]): i}
-                free_j = np.delete(free_j, k)
-                added = True
+        free_i = np.array([i for i in range(len(model)) if i not in pairs.values()], dtype=int)
+        if free_j.size == 0 or free_i.size == 0:
+            return pairs
+        d = cloud[free_j][None, :, :] - predicted[free_i][:, None, :]  # (free CPs, free points, 3)
+        if cov is not None:
+            md = np.sqrt(np.einsum("ina,nab,inb->in", d, np.linalg.inv(cov[free_j]), d))
+        else:
+            md = np.linalg.norm(d, axis=2) / sigma
+        inside = md <= REINCLUDE_GATE
+        added = {int(free_j[k]): int(free_i[r]) for r, k in zip(*np.nonzero(inside))
+                 if inside[r].sum() == 1 and inside[:, k].sum() == 1}
         if not added:
             return pairs
+        pairs = {**pairs, **added}
 
 
 def identify_exhaustive(model: np.ndarray, cloud: np.ndarray, *, sigma: float = 0.01, max_checks: int = 200_000

@@ -19,14 +19,20 @@ WATER_ATTENUATION = 0.15  # 1/m: a green laser's two-way loss in coastal water (
 
 
 def object_surface_samples(scene: Scene, spacing: float = 0.25) -> np.ndarray:
-    """Points on the objects' surfaces a scanner can see: not facing down, above the seabed by a voxel or more."""
+    """Points on the objects' surfaces a scanner can see: not facing down, above the seabed by a voxel or more.
+    Uniform over the area, drawn from the scene's seed, so that a coverage score is the same on every run."""
+    rng = np.random.default_rng(scene.seed)
     pts = []
     for obj in scene.objects:
         mesh = obj.world_mesh()
         mesh.compute_triangle_normals()
-        area = mesh.get_surface_area()
-        pcd = mesh.sample_points_uniformly(number_of_points=max(100, int(area / spacing ** 2)), use_triangle_normal=True)
-        p, n = np.asarray(pcd.points), np.asarray(pcd.normals)
+        v, tri = np.asarray(mesh.vertices), np.asarray(mesh.triangles)
+        a, b, c = v[tri[:, 0]], v[tri[:, 1]], v[tri[:, 2]]
+        areas = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+        idx = rng.choice(len(tri), size=max(100, int(areas.sum() / spacing ** 2)), p=areas / areas.sum())
+        r1, r2 = np.sqrt(rng.random(len(idx)))[:, None], rng.random(len(idx))[:, None]
+        p = (1 - r1) * a[idx] + r1 * (1 - r2) * b[idx] + r1 * r2 * c[idx]
+        n = np.asarray(mesh.triangle_normals)[idx]
         keep = (n[:, 2] > -0.5) & (p[:, 2] > scene.seabed.height(p[:, 0], p[:, 1]) + 0.6)
         pts.append(p[keep])
     return np.concatenate(pts)

@@ -1,5 +1,6 @@
 """The next-best-view loop in simulation on the breakwater scene (three 12 × 12 × 8 m blocks, safety distance
-6 m, as in the paper): frontier weights reach 90 % surface coverage, and every leg keeps the safety distance."""
+6 m, as in the paper): stopping by its own criterion (no truth in the loop), it has covered 90 % of the surface,
+and every leg keeps the safety distance."""
 
 from __future__ import annotations
 
@@ -29,7 +30,7 @@ def test_frontier_nbv_covers_the_breakwater(mapped):
     views, legs, history = simulate_scan(scene, coarse, regions, cfg)
     coverage = [h.coverage for h in history]
     assert coverage[0] < 0.8  # the survey from above left the blocks' sides largely unseen
-    assert coverage[-1] >= 0.9 and len(views) < cfg.scan.max_views, coverage
+    assert coverage[-1] >= 0.9 and len(views) < cfg.scan.max_views, coverage  # stopped by min_gain
     # the legs were planned on the map as it grew; checked on the final map they keep the safety distance
     final = Environment.from_map(coarse, frame)
     cfg.vehicle.safety_distance = cfg.scan.safety_distance - coarse.resolution  # the planner's grid is one voxel coarse
