@@ -33,7 +33,9 @@ class ReconstructConfig:
     tsdf_truncation: float = 5.0  # voxels: the TSDF band each side of a depth (wider bands merge thin parts)
     tsdf_weight_threshold: float = 3.0  # depth observations a surface needs to be meshed
     right_depth: bool = True  # fuse the right image's depth map too (sees past the left one's occlusions)
-    sgbm_disparities: int = 64  # a multiple of 16; the nearest depth is f·b / this (1.4 m for the sample's rig)
+    min_depth: float = 1.45  # m: the nearest surface the stereo matching searches (tuned, sample dive alone); the
+    # rig's SGBM searches f·b / min_depth disparities, rounded up to 16 (64 on the sample's 640 × 480, 0.2 m rig;
+    # a fixed 64 left a 1280 × 960, 0.3 m rig nothing nearer than 4.3 m), and motion stereo as near
     sgbm_block: int = 5
     sgbm_p1: float = 4.0  # SGBM smoothness penalties, × 3 channels × block²: a ±1 px disparity change between
     sgbm_p2: float = 24.0  # neighbours, and any larger one (OpenCV's usual 8 and 32 flatten the textured surfaces)
@@ -57,7 +59,7 @@ class ReconstructConfig:
     def __post_init__(self) -> None:
         check_options(self, positive=("region_margin", "clahe_clip", "sift_max_features", "sequential_overlap", "spatial_max_distance",
                                        "prior_sigma", "max_depth", "voxel", "tsdf_truncation", "tsdf_weight_threshold",
-                                       "sgbm_disparities", "sgbm_block", "motion_gate", "sgbm_sigma_disparity",
+                                       "min_depth", "sgbm_block", "motion_gate", "sgbm_sigma_disparity",
                                        "target_triangles", "texture_size"),
                       non_negative=("start", "stop", "blur_ratio", "empty_std", "spatial_neighbors", "depth_margin",
                                     "crop_occlusion_tolerance", "sgbm_p1", "sgbm_p2", "sgbm_uniqueness",

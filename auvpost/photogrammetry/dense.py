@@ -55,7 +55,8 @@ class PairDepth:
 
     def __init__(self, rect: Rectifier, config: ReconstructConfig) -> None:
         self.rect, self.config = rect, config
-        self.sgbm = _sgbm(config, 0, config.sgbm_disparities)
+        self.disparities = int(np.ceil(rect.K[0, 0] * rect.baseline / config.min_depth / 16.0)) * 16
+        self.sgbm = _sgbm(config, 0, self.disparities)
         self.range_per_depth = _range_per_depth(rect.K, rect.left_maps[0].shape)
         self.left_from_right = np.eye(4)
         self.left_from_right[0, 3] = rect.baseline  # the rectified right camera sits at +b along the rectified left x
@@ -66,7 +67,7 @@ class PairDepth:
 
     def views(self, left: np.ndarray, right: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """[(depth, image, 4 × 4 rectified-left ← view camera)] of one rectified pair."""
-        pad = self.config.sgbm_disparities
+        pad = self.disparities
         out = [(self._depth(_disparity(self.sgbm, left, right, pad)), left, np.eye(4))]
         if self.config.right_depth:
             mirrored = _disparity(self.sgbm, cv2.flip(right, 1), cv2.flip(left, 1), pad)
@@ -231,7 +232,7 @@ def fuse_stereo(images: ImageSet, sparse: SparseModel, config: ReconstructConfig
     depths = PairDepth(rect, config)
     motion = MotionDepth(rect.K, images.left.width, images.left.height, config)
     focal = rect.K[0, 0]
-    rig_nearest = focal * rect.baseline / config.sgbm_disparities
+    rig_nearest = focal * rect.baseline / depths.disparities
     device = o3d.core.Device("CPU:0")
     vbg = o3d.t.geometry.VoxelBlockGrid(attr_names=("tsdf", "weight", "color"), attr_dtypes=(o3d.core.float32,) * 3,
                                         attr_channels=((1), (1), (3)), voxel_size=config.voxel, block_resolution=16,
