@@ -18,6 +18,7 @@ default rig) and scale error < 0.5 %. A row that falls short says which bar.
 from __future__ import annotations
 
 import csv
+import datetime
 import json
 import subprocess
 import sys
@@ -125,7 +126,9 @@ def _pct(x) -> str:
 
 
 def write_doc(rows: list[dict]) -> None:
-    lines = ["# Accuracy on held-out dives", "",
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=REPO).stdout.strip()
+    when = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    lines = ["# Accuracy on held-out dives", "", f"Run on {when}, commit {commit or 'unknown'}.", "",
              "Written by `make accuracy` (`.venv/bin/python benchmarks/accuracy.py`): each dive differs from the bundled",
              "sample (manifold, seed 7, 640 × 480 rig with a 0.2 m baseline, photo passes 3 m above the top) as its row",
              "says; none was used to tune a default. Each is simulated, then `auvpost map`, `auvpost reference` and",
