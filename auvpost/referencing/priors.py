@@ -38,7 +38,8 @@ def database_prior(obj: ObjectModel, world_from_object: np.ndarray, nav_sigma: f
                  cfg.min_points, "database")
 
 
-def tracking_prior(world_from_object: np.ndarray, dt: float, cfg: ReferenceConfig) -> Prior:
-    sigma = cfg.tracking_sigma + cfg.tracking_drift * abs(dt)
+def tracking_prior(world_from_object: np.ndarray, dt: float, anchor_sigma: float, cfg: ReferenceConfig) -> Prior:
+    """The pose a frame referenced dt s away gave (its own σ anchor_sigma), carried over by the navigation."""
+    sigma = float(np.hypot(anchor_sigma, cfg.tracking_sigma + cfg.tracking_drift * abs(dt)))
     return Prior(world_from_object, sigma, float(np.deg2rad(cfg.tracking_heading_sigma_deg)), cfg.tracking_min_points,
                  "tracking")

@@ -13,9 +13,10 @@ from auvpost.referencing.sets import CpSet
 
 def tracking_priors(results: dict[float, FrameResult], objects: dict[str, CpSet], rc: ReferenceConfig
                      ) -> dict[float, dict[str, Prior]]:
-    """For each unreferenced frame, the tracking prior of every object referenced within the tracking window (from
-    the nearest such frame in time)."""
-    anchors = {oid: [(r.t, r.world_from_object) for r in results.values() if r.pose is not None
+    """For each unreferenced frame, the tracking prior of every object referenced within the tracking window: from
+    the referenced frame that gives the tightest prior (its own σ with the drift since), not merely the nearest; a
+    poorly fixed pose carried over as if exact is how a wrong pose spreads to its neighbours."""
+    anchors = {oid: [(r.t, r.world_from_object, r.position_sigma) for r in results.values() if r.pose is not None
                      and r.set_key.split("/")[0] == oid] for oid in objects}
     retry = {}
     for t, r in results.items():
@@ -23,9 +24,9 @@ def tracking_priors(results: dict[float, FrameResult], objects: dict[str, CpSet]
             continue
         priors = {}
         for oid, refs in anchors.items():
-            near = min(refs, key=lambda a: abs(a[0] - t), default=None)
-            if near is not None and abs(near[0] - t) <= rc.tracking_window:
-                priors[oid] = tracking_prior(near[1], t - near[0], rc)
+            near = [tracking_prior(w, t - ta, s, rc) for ta, w, s in refs if abs(ta - t) <= rc.tracking_window]
+            if near:
+                priors[oid] = min(near, key=lambda p: p.sigma)
         if priors:
             retry[t] = priors
     return retry
