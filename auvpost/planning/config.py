@@ -73,19 +73,18 @@ class ScanConfig:
     candidates: int = 120  # viewpoints sampled per iteration
     max_views: int = 40
     min_gain: float = 0.1  # stop when the best view would reveal less than this share of the first one's unknown
-    # the weights were tuned on the breakwater's seeds 3 and 4 for coverage per metre travelled (w_d 0.1 crossed
-    # the site for every view: 91 % at 300 m on seed 3, against 96 % now); held-out seeds 5-7 reach 95-98 %
-    # (benchmarks/bench_nbv.py)
-    w_d: float = 0.4  # distance term weight (near is better)
-    w_f: float = 0.5  # frontier: unknown voxels revealed
+    # (0: only max_views stops the loop)
+    w_d: float = 0.1  # distance term weight (near is better; 0.4 with w_f 0.5 covers more per metre in closed loop,
+    # but made a worse single-block mission: benchmarks/bench_nbv.py, docs/benchmarks.md)
+    w_f: float = 0.8  # frontier: unknown voxels revealed
     w_ct: float = 0.1  # contour following: occupied surface seen
     rays_h: int = 48  # scanner rays per view, horizontal × vertical
     rays_v: int = 32
     seed: int = 0
 
     def __post_init__(self) -> None:
-        check_options(self, positive=("resolution", "candidates", "max_views", "min_gain", "rays_h", "rays_v"),
-                      non_negative=("safety_distance", "turn_radius", "w_d", "w_f", "w_ct"))
+        check_options(self, positive=("resolution", "candidates", "max_views", "rays_h", "rays_v"),
+                      non_negative=("safety_distance", "turn_radius", "w_d", "w_f", "w_ct", "min_gain"))
 
 
 @dataclass

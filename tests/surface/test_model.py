@@ -55,7 +55,7 @@ def test_the_breakwater_scanning_dive_from_the_laser_scanner(mapped, tmp_path):
     _, map_dir = mapped["breakwater"]
     ws = map_dir.parent
     short = tmp_path / "plan.yaml"
-    short.write_text(yaml.safe_dump({"plan": {"scan": {"max_views": 8}}}))
+    short.write_text(yaml.safe_dump({"plan": {"scan": {"max_views": 8, "min_gain": 0.0}}}))  # its first 8 views
     result = run_cli("plan", "scan", ws, "--object", "block_2", "--config", short)
     assert result.exit_code == 0, result.stderr
     dive = tmp_path / "scan"
