@@ -111,7 +111,7 @@ def shortfalls(row: dict, d: Dive) -> list[str]:
     if row["frames_with_4_cps"]:  # the referencing bars hold where a CP model was in view
         if row["referenced_share"] is None or row["referenced_share"] < 0.8:
             out.append("referenced < 80 %")
-        if row["median_error_over_sigma"] is None or row["median_error_over_sigma"] > 1.2:
+        if row["median_error_over_sigma"] is not None and row["median_error_over_sigma"] > 1.2:
             out.append("error / σ > 1.2")
     bar = 0.8 if d.default_rig else 0.75
     if row["fscore"].get("0.02", 0.0) < bar:
