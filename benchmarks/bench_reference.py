@@ -37,8 +37,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from auvpost.referencing.clique import maximum_cliques  # noqa: E402
-from auvpost.referencing.identify import (REINCLUDE_GATE, _distances, consistency_graph, identify_clique,  # noqa: E402
-                                          pair_tolerance)
+from auvpost.referencing.identify import REINCLUDE_GATE, correspondence_graph, identify_clique  # noqa: E402
 from tests.referencing.test_identify import scene  # noqa: E402
 
 FRAMES = 50
@@ -47,13 +46,6 @@ SIGMA = 0.01
 CONFIDENCE = 0.999
 MAX_ITERATIONS = 50_000
 MAX_FOUND = 16  # maximum_cliques' default, which identify_clique uses
-
-
-def graph(model: np.ndarray, cloud: np.ndarray) -> np.ndarray:
-    """The correspondence graph identify_clique builds, as bit rows."""
-    n, m = len(model), len(cloud)
-    return consistency_graph(_distances(cloud), _distances(model), pair_tolerance(cloud, None, SIGMA),
-                             np.ones((m, n), np.bool_))
 
 
 def edges_of(rows: np.ndarray, nv: int) -> np.ndarray:
@@ -128,7 +120,7 @@ def main() -> None:
                     ambiguous += got.ambiguous
                     correct += not got.ambiguous and _correct(got.best, truth)
                     wrong += not got.ambiguous and got.best is not None and not _correct(got.best, truth)
-                    rows = graph(model, cloud)
+                    rows = correspondence_graph(model, cloud, sigma=SIGMA)
                     t = time.perf_counter()
                     ours = maximum_cliques(rows, min_size=3)
                     search.append(1000 * (time.perf_counter() - t))

@@ -1,4 +1,5 @@
-"""Maximum cliques of a graph held as packed bit rows: branch and bound with greedy colouring bounds computed on bit
+"""Maximum cliques of a graph held as packed bit rows (n, ⌈n/64⌉) uint64, bit b of word w of row v the edge
+v–(64 w + b): branch and bound with greedy colouring bounds computed on bit
 sets (San Segundo's BBMC, after Tomita's MCQ), one sub-problem per vertex over its neighbours taken before it,
 compiled with numba. Bit rows make a colour class one AND-NOT per word instead of a test per vertex pair."""
 
@@ -25,15 +26,6 @@ def _lowest_bit(typingctx, x):
     def codegen(context, builder, signature, args):
         return builder.cttz(args[0], ir.Constant(ir.IntType(1), 1))
     return types.uint64(types.uint64), codegen
-
-
-def pack(adj: np.ndarray) -> np.ndarray:
-    """Bit rows (n, ⌈n/64⌉) uint64 of a boolean adjacency matrix: bit b of word w of row v is the edge v–(64 w + b)."""
-    n = adj.shape[0]
-    words = max(1, -(-n // 64))
-    bits = np.zeros((n, 8 * words), np.uint8)
-    bits[:, : -(-n // 8)] = np.packbits(np.asarray(adj, np.bool_), axis=1, bitorder="little")
-    return bits.view("<u8").astype(np.uint64, copy=False)
 
 
 @numba.njit(cache=True)
@@ -197,7 +189,7 @@ def _max_cliques(rows, n, min_size, max_found):
 
 
 def maximum_cliques(rows: np.ndarray, *, min_size: int = 1, max_found: int = 16) -> list[np.ndarray]:
-    """All maximum cliques (sorted vertex index arrays) of the symmetric graph in bit rows (see `pack`), up to
+    """All maximum cliques (sorted vertex index arrays) of the symmetric graph in bit rows (the module's layout), up to
     max_found; an empty list when none reaches min_size."""
     rows = np.ascontiguousarray(rows, np.uint64)
     if rows.shape[0] == 0:

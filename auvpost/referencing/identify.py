@@ -64,7 +64,7 @@ def _distances(p: np.ndarray) -> np.ndarray:
 
 @numba.njit(cache=True)
 def consistency_graph(dc: np.ndarray, dm: np.ndarray, tol: np.ndarray, allowed: np.ndarray) -> np.ndarray:
-    """Adjacency of the correspondences as bit rows (see clique.pack): vertex j·N + i is cloud point j ↔ CP i (if
+    """Adjacency of the correspondences as bit rows (clique's layout): vertex j·N + i is cloud point j ↔ CP i (if
     allowed[j, i]); two vertices are joined when they differ in both points and |d(c_j, c_k) − d(p_i, p_l)| ≤ tol[j, k].
     Each CP's distances are sorted once, so a cloud pair visits only the CP pairs within its tolerance."""
     m, n = dc.shape[0], dm.shape[0]
@@ -133,6 +133,19 @@ def _orientation_information(cloud, cov, sigma, rotation, rotation_sigma):
     return np.ascontiguousarray(diff), np.ascontiguousarray(np.linalg.inv(pair))
 
 
+def correspondence_graph(model: np.ndarray, cloud: np.ndarray, *, cov: np.ndarray | None = None, sigma: float = 0.01,
+                         allowed: np.ndarray | None = None, rotation: np.ndarray | None = None,
+                         rotation_sigma: float = 0.0) -> np.ndarray:
+    """The graph identify_clique searches (bit rows; the arguments as there)."""
+    n, m = len(model), len(cloud)
+    allowed = np.ones((m, n), np.bool_) if allowed is None else np.ascontiguousarray(allowed, np.bool_)
+    adj = consistency_graph(_distances(cloud), _distances(model), pair_tolerance(cloud, cov, sigma), allowed)
+    if rotation is not None:
+        orient_graph(adj, *_orientation_information(cloud, cov, sigma, rotation, rotation_sigma),
+                     np.ascontiguousarray(model, np.float64), ORIENT_GATE2)
+    return adj
+
+
 def identify_clique(model: np.ndarray, cloud: np.ndarray, *, cov: np.ndarray | None = None, sigma: float = 0.01,
                     reinclude: bool = True, max_assignments: int = 16, allowed: np.ndarray | None = None,
                     rotation: np.ndarray | None = None, rotation_sigma: float = 0.0) -> Identification:
@@ -143,13 +156,8 @@ def identify_clique(model: np.ndarray, cloud: np.ndarray, *, cov: np.ndarray | N
     n, m = len(model), len(cloud)
     if n < 3 or m < 3:
         return Identification(seconds=time.perf_counter() - t0)
-    dm, dc = _distances(model), _distances(cloud)
-    tol = pair_tolerance(cloud, cov, sigma)
-    allowed = np.ones((m, n), np.bool_) if allowed is None else np.ascontiguousarray(allowed, np.bool_)
-    adj = consistency_graph(dc, dm, tol, allowed)
-    if rotation is not None:
-        orient_graph(adj, *_orientation_information(cloud, cov, sigma, rotation, rotation_sigma),
-                     np.ascontiguousarray(model, np.float64), ORIENT_GATE2)
+    adj = correspondence_graph(model, cloud, cov=cov, sigma=sigma, allowed=allowed, rotation=rotation,
+                               rotation_sigma=rotation_sigma)
     cliques = maximum_cliques(adj, min_size=3, max_found=max_assignments)
     assignments = []
     for c in cliques:
