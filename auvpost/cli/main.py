@@ -181,6 +181,7 @@ def simulate(
     fmt: Annotated[str, typer.Option("--format", help="mcap, db3 (ROS 2 folder) or bag (ROS 1).")] = "mcap",
     duration: Annotated[Optional[float], typer.Option(help="Seconds of dive; default the whole mission.")] = None,
     image_size: Annotated[Optional[str], typer.Option(help="Camera resolution WxH, e.g. 640x480.")] = None,
+    camera: Annotated[Optional[str], typer.Option(help="stereo (a calibrated pair) or mono (one camera, /camera/image_raw).")] = None,
     sonar_message: Annotated[Optional[str], typer.Option(help="detections, laserscan or pointcloud2.")] = None,
     scan_message: Annotated[Optional[str], typer.Option(help="Tank scan lines as pointcloud2, pointcloud or custom.")] = None,
     beams: Annotated[Optional[int], typer.Option(help="MBES beams per ping.")] = None,
@@ -210,6 +211,8 @@ def simulate(
         except ValueError:
             raise typer.BadParameter("expected WxH, e.g. 640x480", param_hint="--image-size") from None
         sim["camera"] = {"width": width, "height": height}
+    if camera is not None:
+        sim.setdefault("camera", {})["rig"] = camera
     mbes = {k: v for k, v in {"message": sonar_message, "beams": beams, "rate": ping_rate}.items() if v is not None}
     if mbes:
         sim["mbes"] = mbes

@@ -26,6 +26,7 @@ from auvpost.io.tf import TfTree
 log = logging.getLogger("auvpost")
 
 _AUX_HINT = re.compile(r"dead_?reckon|dvl|usbl|lbl|fix|raw|gps|gnss|ins_raw", re.I)
+_DEAD_RECKONING = re.compile(r"dead_?reckon", re.I)
 _LOG_SUFFIXES = (".bag", ".mcap", ".db3")
 
 
@@ -104,7 +105,7 @@ def find_log(path: Path) -> Path:
 def _assign_roles(conns: Sequence, selection: TopicSelection, declared: dict[str, custom.CustomTopic]) -> dict[str, Role]:
     """Role of every topic: by message type and name, user overrides first, then declared topics."""
     roles: dict[str, Role] = {}
-    nav_candidates = []
+    nav_candidates, cameras = [], []
     for c in conns:
         t = c.msgtype
         if t in decode.NAV_TYPES:
@@ -115,6 +116,8 @@ def _assign_roles(conns: Sequence, selection: TopicSelection, declared: dict[str
         elif t in decode.IMAGE_TYPES:
             name = c.topic.lower()
             roles[c.topic] = Role.STEREO_LEFT if "left" in name else Role.STEREO_RIGHT if "right" in name else Role.OTHER
+            if roles[c.topic] is Role.OTHER:
+                cameras.append(c.topic)
         elif t == decode.CAMERA_INFO_TYPE:
             roles[c.topic] = Role.CAMERA_INFO
         elif t == decode.TF_TYPE:
@@ -127,6 +130,8 @@ def _assign_roles(conns: Sequence, selection: TopicSelection, declared: dict[str
             roles[c.topic] = Role.POSITION_FIX
         else:
             roles[c.topic] = Role.OTHER
+    if cameras and Role.STEREO_LEFT not in roles.values():  # one camera, not a pair: it is the primary (left) one
+        roles[sorted(cameras, key=lambda n: ("compressed" not in n, n))[0]] = Role.STEREO_LEFT
     if selection.nav is None and nav_candidates:
         ranked = sorted(nav_candidates, key=lambda n: (bool(_AUX_HINT.search(n)), n))
         roles[ranked[0]] = Role.NAVIGATION
@@ -298,6 +303,18 @@ class DiveLog:
         """The whole navigation track (small: a few floats per sample), for interpolation at sensor times."""
         return NavTrack.from_samples(self.navigation(), max_gap=self.options.max_nav_gap)
 
+    def dead_reckoning_track(self) -> NavTrack | None:
+        """The vehicle's dead reckoning (INS/DVL, no position fixes: it drifts, but smoothly, without the jumps a
+        USBL fix makes in the filtered navigation), when the log has it on a topic named so; else None."""
+        topics = [t for t in self.topics_with(Role.NAVIGATION_AUX) if _DEAD_RECKONING.search(t)]
+        if not topics:
+            return None
+        samples = []
+        for _, msgtype, ts, msg in self.messages(topics[:1]):
+            with malformed(topics[0], ts):
+                samples.append(decode.navigation(msg, msgtype))
+        return NavTrack.from_samples(iter(samples), max_gap=self.options.max_nav_gap)
+
     def sonar(self, *, start: float | None = None, stop: float | None = None) -> Iterator[SonarPing]:
         topic = self.options.topics.sonar or self.topic_for(Role.SONAR)
         msgtype = self.msgtype(topic)
@@ -410,7 +427,8 @@ class DiveLog:
         """The first CameraInfo of each side (calibrations are constant through a dive)."""
         sel = self.options.topics
         left = self._info_topic(self.topic_for(Role.STEREO_LEFT), sel.left_info)
-        right = self._info_topic(self.topic_for(Role.STEREO_RIGHT), sel.right_info)
+        right_topic = self.topic_for(Role.STEREO_RIGHT, required=False)
+        right = self._info_topic(right_topic, sel.right_info) if right_topic else None
         found: dict[str, CameraCalibration] = {}
         wanted = [t for t in (left, right) if t]
         for topic, _, ts, msg in self.messages(wanted):
@@ -420,20 +438,33 @@ class DiveLog:
                 break
         return found.get(left), found.get(right)
 
-    def stereo_rig(self) -> tuple[CameraCalibration, CameraCalibration, np.ndarray, np.ndarray]:
-        """The stereo pair's calibrations and mounts (body ← left camera, body ← right camera, 4 × 4, from TF)."""
+    @property
+    def is_stereo(self) -> bool:
+        """Whether the log has a stereo pair (a right camera beside the primary one), not a single camera."""
+        return self.topic_for(Role.STEREO_RIGHT, required=False) is not None
+
+    def stereo_rig(self) -> tuple[CameraCalibration, CameraCalibration | None, np.ndarray, np.ndarray | None]:
+        """The cameras' calibrations and mounts (body ← left camera, body ← right camera, 4 × 4, from TF); the right
+        ones are None for a single camera."""
         left, right = self.calibrations()
-        if left is None or right is None:
-            raise IngestError(f"{self.path} has no stereo calibration (CameraInfo)", hint="check the camera_info topics")
+        if left is None or (self.is_stereo and right is None):
+            raise IngestError(f"{self.path} has no camera calibration (CameraInfo)", hint="check the camera_info topics")
         tf = self.tf_tree()
         body = self.options.body_frame
-        return left, right, tf.lookup(body, left.frame_id), tf.lookup(body, right.frame_id)
+        return left, right, tf.lookup(body, left.frame_id), tf.lookup(body, right.frame_id) if right is not None else None
 
     def stereo(self, *, start: float | None = None, stop: float | None = None) -> Iterator[StereoFrame]:
-        """Left/right images paired by header stamp within the tolerance; unpaired images are dropped."""
+        """Left/right images paired by header stamp within the tolerance (unpaired images are dropped); a single
+        camera's images with right None."""
         left_topic = self.topic_for(Role.STEREO_LEFT)
-        right_topic = self.topic_for(Role.STEREO_RIGHT)
         left_cal, right_cal = self.calibrations()
+        if not self.is_stereo:
+            for topic, _, ts, msg in self.messages([left_topic], start=start, stop=stop):
+                with malformed(topic, ts):
+                    yield StereoFrame(t=decode.stamp(msg), left=decode.image(msg), right=None, left_calibration=left_cal,
+                                      right_calibration=None, dt=0.0)
+            return
+        right_topic = self.topic_for(Role.STEREO_RIGHT)
         tol = self.options.stereo_tolerance
         pending: dict[str, deque] = {left_topic: deque(), right_topic: deque()}
         for topic, _, ts, msg in self.messages([left_topic, right_topic], start=start, stop=stop):

@@ -82,11 +82,11 @@ class CameraCalibration:
 
 @dataclass(frozen=True, slots=True)
 class StereoFrame:
-    """A left/right image pair taken together, with the calibration of each side."""
+    """A left/right image pair taken together, with the calibration of each side (right None: a single camera)."""
 
     t: float
     left: np.ndarray  # (H, W, 3) uint8 BGR or (H, W) mono
-    right: np.ndarray
+    right: np.ndarray | None
     left_calibration: CameraCalibration | None
     right_calibration: CameraCalibration | None
     dt: float  # right stamp − left stamp, s

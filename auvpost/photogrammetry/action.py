@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import shutil
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import open3d as o3d
 
 from auvpost.config import Config, as_dict
-from auvpost.geometry import matrix_to_quat
+from auvpost.geometry import matrix_to_quat, transform_matrix
 from auvpost.io.bag import DiveLog, find_log
 from auvpost.io.dive import DiveInput
 from auvpost.io.errors import IngestError
@@ -18,13 +19,15 @@ from auvpost.io.objects import object_box
 from auvpost.io.workspace import StepResult, Workspace, write_json, write_text
 from auvpost import meshes
 from auvpost.photogrammetry import metrics
-from auvpost.photogrammetry.dense import fuse_stereo, mesh_from_points
+from auvpost.photogrammetry.dense import fuse
 from auvpost.photogrammetry.errors import ReconstructionError
+from auvpost.photogrammetry.config import DeliveryFrame
 from auvpost.photogrammetry.images import ImageSet, from_dive, from_folder
+from auvpost.photogrammetry.placement import Placement, place_in_object_frame
 from auvpost.photogrammetry.sfm import calibration_of_camera, run_sfm, similarity
 from auvpost.photogrammetry.texture import bake, export
 from auvpost.io.nav import camera_poses
-from auvpost.io.truth import load_trajectory, true_objects_box
+from auvpost.io.truth import load_trajectory, load_true_objects, true_objects_box
 
 STEP = "reconstruct"
 EVAL_MARGIN = 0.5  # m around the true objects' boxes: the region the accuracy is measured in
@@ -54,6 +57,15 @@ def run(source: Path, ws: Workspace, config: Config, *, objects: Path | None = N
         inputs["detections"] = ws.step_dir("map") / "detections.json"
     if truth is not None:
         inputs["truth"] = Path(truth) / "trajectory.csv"
+    frames_csv = ws.step_dir("reference") / "frames.csv"
+    if rc.frame == DeliveryFrame.OBJECT:
+        if dive is None:
+            raise ReconstructionError("frame: object needs a dive log (the referenced frames are matched by time)",
+                                      hint="give the dive, or deliver a folder's model in its own frame (frame: map)")
+        if not frames_csv.exists():
+            raise ReconstructionError(f"frame: object needs the referencing of this dive ({frames_csv} is missing)",
+                                      hint="run `auvpost reference` on the dive into the same workspace first")
+        inputs["reference"] = frames_csv
 
     def build(out: Path) -> None:
         t_start = time.perf_counter()
@@ -65,16 +77,21 @@ def run(source: Path, ws: Workspace, config: Config, *, objects: Path | None = N
         else:
             images = from_folder(source, work / "images", rc)
         sparse = run_sfm(images, work, rc)
-        (out / "sparse").mkdir()
-        sparse.reconstruction.write(str(out / "sparse"))
         box = None
         if region is not None and rc.crop_to_object:
             box = (region[0] - rc.region_margin, region[1] + rc.region_margin)
+        placement, measured = None, images
+        if rc.frame == DeliveryFrame.OBJECT:
+            placement = _placement(frames_csv, rc, images, sparse)
+            to_object = placement.object_from_world
+            sparse = sparse.moved(to_object)
+            box = _box_in(to_object, box) if box is not None else None
+            images = replace(images, priors=images.priors @ to_object[:3, :3].T + to_object[:3, 3],
+                             world_from_left=to_object @ images.world_from_left)
+        (out / "sparse").mkdir()
+        sparse.reconstruction.write(str(out / "sparse"))
         t0 = time.perf_counter()
-        if images.stereo and images.right_from_left is not None and images.left is not None:
-            raw = fuse_stereo(images, sparse, rc)
-        else:
-            raw = mesh_from_points(sparse)
+        raw = fuse(images, sparse, rc)
         mesh = meshes.clean(raw, rc.target_triangles, box)
         t_dense = time.perf_counter() - t0
         if len(mesh.triangles) == 0:
@@ -96,7 +113,20 @@ def run(source: Path, ws: Workspace, config: Config, *, objects: Path | None = N
             "seconds_sfm": {k: round(v, 2) for k, v in sparse.seconds.items()}, "seconds_dense": round(t_dense, 2),
             "seconds_texture": round(t_texture, 2), "frame": "map" if images.priors is not None else "model",
         }
-        stats.update(_scale_and_accuracy(images, sparse, mesh, truth, box, rc.max_depth))
+        if placement is None:
+            stats.update(_scale_and_accuracy(images, sparse, mesh, truth, box, rc.max_depth))
+        else:
+            stats.update({"frame": f"object {placement.object_id}", "placement_frames": placement.frames,
+                          "placement_residual_m": round(placement.residual_rms_m, 4)})
+            # scored in the world through the object's true pose: what is off is the delivered model's placement
+            to_world = _true_world_from_object(truth, placement.object_id) if truth is not None else None
+            if to_world is None:
+                stats.update(_scale_and_accuracy(images, sparse, mesh, None, box, rc.max_depth))
+            else:
+                world_mesh = o3d.geometry.TriangleMesh(mesh)
+                world_mesh.transform(to_world)
+                stats.update(_scale_and_accuracy(measured, sparse.moved(to_world), world_mesh, truth,
+                                                 _box_in(to_world, box) if box is not None else None, rc.max_depth))
         stats["seconds"] = round(time.perf_counter() - t_start, 2)
         o3d.io.write_triangle_mesh(str(work / "mesh_vertex_colours.ply"), mesh)
         shutil.rmtree(work / "images")
@@ -104,6 +134,30 @@ def run(source: Path, ws: Workspace, config: Config, *, objects: Path | None = N
 
     cfg = {"ingest": as_dict(config.ingest), "reconstruct": as_dict(rc)}
     return ws.run_step(STEP, inputs=inputs, config=cfg, build=build, force=force)
+
+
+def _placement(frames_csv: Path, rc, images: ImageSet, sparse) -> Placement:
+    body_from_left_inv = np.linalg.inv(images.body_from_left)
+    world_from_body = {i: sparse.world_from_left[n] @ body_from_left_inv for i, n in enumerate(images.names)
+                       if n in sparse.world_from_left}
+    object_id = rc.object if rc.object not in (None, "detected") else None
+    return place_in_object_frame(frames_csv, object_id, images.times, world_from_body)
+
+
+def _box_in(transform: np.ndarray, box) -> tuple[np.ndarray, np.ndarray]:
+    """The axis-aligned box around a box's corners moved by transform (4 × 4)."""
+    corners = np.array([[x, y, z] for x in (box[0][0], box[1][0]) for y in (box[0][1], box[1][1])
+                        for z in (box[0][2], box[1][2])])
+    moved = corners @ transform[:3, :3].T + transform[:3, 3]
+    return moved.min(0), moved.max(0)
+
+
+def _true_world_from_object(truth: Path, object_id: str) -> np.ndarray | None:
+    path = Path(truth) / "objects.json"
+    for o in load_true_objects(path) if path.exists() else []:
+        if o["id"] == object_id:
+            return transform_matrix(np.asarray(o["position"], float), np.asarray(o["orientation"], float))
+    return None
 
 
 def _write_cameras(path: Path, images: ImageSet, sparse) -> None:

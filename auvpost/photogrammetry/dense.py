@@ -1,7 +1,10 @@
-"""Dense geometry on the CPU: OpenCV SGBM on the rectified stereo pairs → depth → Open3D TSDF (VoxelBlockGrid) →
-marching cubes; or, for mono images, Poisson over the SfM points. Memory follows the TSDF volume, not the images."""
+"""Dense geometry on the CPU for any registered image set (a stereo rig, a single camera, a folder of photographs):
+OpenCV SGBM between each frame and its neighbour views (and a rig's own pair) → depth, checked across views →
+Open3D TSDF (VoxelBlockGrid) → marching cubes. Memory follows the TSDF volume, not the images."""
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -9,13 +12,14 @@ import open3d as o3d
 
 from auvpost.photogrammetry.config import ReconstructConfig
 from auvpost.photogrammetry.images import ImageSet
-from auvpost.photogrammetry.sfm import SparseModel
+from auvpost.photogrammetry.sfm import SparseModel, calibration_of_camera
 from auvpost.photogrammetry.visibility import seen_within
 from auvpost.progress import progress
 from auvpost.vision.stereo import Rectifier
 
 MIN_DEPTH_PIXELS = 2000  # fewer valid depths: the pair adds nothing
-NEAR_MARGIN = 0.8  # motion stereo searches down to this × the rig's nearest depth of the reference station
+NEAR_MARGIN = 0.8  # motion stereo searches down to this × the nearest depth of the reference station (the rig's, or
+# its SfM points')
 
 
 def _disparity(sgbm, left: np.ndarray, right: np.ndarray, pad: int) -> np.ndarray:
@@ -76,10 +80,10 @@ class PairDepth:
 
 
 class MotionDepth:
-    """Depth maps from two stations of the rig's cameras (motion stereo): a rectified left image and a rectified
-    image of another registered frame, re-rectified about the baseline between their centres, matched by SGBM. The
-    stations are a few times the rig's baseline apart (frames before and after along the pass), so a surface 3–5 m
-    away gets a few times finer depth (depth σ ∝ z² / baseline) than from the rig alone."""
+    """Depth maps from two stations (motion stereo): a pinhole image and one of another registered frame,
+    re-rectified about the baseline between their centres, matched by SGBM. For a rig the stations are a few times
+    its baseline apart, so a surface 3–5 m away gets a few times finer depth (σ ∝ z² / baseline) than from the rig
+    alone; for a single camera it is the only depth."""
 
     def __init__(self, K: np.ndarray, width: int, height: int, config: ReconstructConfig) -> None:
         self.K, self.kinv, self.size, self.config = K, np.linalg.inv(K), (width, height), config
@@ -95,23 +99,25 @@ class MotionDepth:
         z /= np.linalg.norm(z)
         return np.stack([x, np.cross(z, x), z], axis=1)
 
-    def pairs_with(self, pose_a: np.ndarray, pose_b: np.ndarray) -> bool:
-        """Whether two stations (world ← camera) are far enough apart, close enough and look alike enough."""
+    def pairs_with(self, pose_a: np.ndarray, pose_b: np.ndarray, depth: float) -> bool:
+        """Whether two stations (world ← camera) see a point `depth` away along a's axis under a triangulation
+        angle within [dense_min_angle, dense_max_angle], their optical axes within motion_max_angle."""
         cfg = self.config
         b = float(np.linalg.norm(pose_b[:3, 3] - pose_a[:3, 3]))
+        angle = np.rad2deg(2.0 * np.arctan2(b / 2.0, depth))
         cos = float(pose_a[:3, 2] @ pose_b[:3, 2])
-        return cfg.motion_min_baseline <= b <= cfg.motion_max_baseline and cos >= np.cos(np.deg2rad(cfg.motion_max_angle))
+        return cfg.dense_min_angle <= angle <= cfg.dense_max_angle and cos >= np.cos(np.deg2rad(cfg.motion_max_angle))
 
     def depth(self, reference: tuple[np.ndarray, np.ndarray], source: tuple[np.ndarray, np.ndarray], nearest: float):
-        """The reference station's depth in its own camera (K, its pose), from (rectified left image, world ← camera)
-        of the reference and of the source station and the nearest depth to search (m); None when the two do not
-        pair (`pairs_with`) or their re-rectified images would grow too large."""
+        """The reference station's depth in its own camera (K, its pose), from (pinhole image, world ← camera) of
+        the reference and of the source station and the nearest depth to search; None when the two stations
+        coincide or their re-rectified images would grow too large."""
         (img_a, pose_a), (img_b, pose_b) = reference, source
-        if not self.pairs_with(pose_a, pose_b):
-            return None
         cfg = self.config
         base = pose_b[:3, 3] - pose_a[:3, 3]
         b = float(np.linalg.norm(base))
+        if b < 1e-6 * max(cfg.fusion_range, 1e-9):
+            return None
         r_wn = self._rectify_about(base, pose_a[:3, 2] + pose_b[:3, 2])
         f = self.K[0, 0]
         rots = [r_wn.T @ pose[:3, :3] @ self.kinv for pose in (pose_a, pose_b)]
@@ -150,13 +156,16 @@ def _depth_sigma(depth: np.ndarray, baseline, focal: float, config: ReconstructC
     return depth ** 2 * config.sgbm_sigma_disparity / (focal * baseline)
 
 
-def combine_depths(estimates: list[tuple[np.ndarray, float]], focal: float, config: ReconstructConfig) -> np.ndarray:
+def combine_depths(estimates: list[tuple[np.ndarray, float]], focal: float, config: ReconstructConfig, *,
+                   min_agree: int = 1) -> np.ndarray:
     """One depth map from several of the same camera, each (depth, baseline of the stereo pair that gave it; 0 where
     none). Each estimate has σ_z = z² σ_d / (f b), at least half a voxel. Two agree when they differ by less than
     `motion_gate` × the σ of their difference; per pixel, the estimate that most others agree with anchors (ties:
     the one whose agreeing estimates weigh most, weight 1 / σ²), and the depth is the inverse-variance mean of those
     that agree with it. A long baseline's false match (a repeated texture, a view too different) is left out where
-    two others agree, and its fine depth is kept wherever they agree with it."""
+    two others agree, and its fine depth is kept wherever they agree with it. A pixel whose anchor has fewer than
+    `min_agree` agreeing estimates (itself included) gets none: 2 is the geometric consistency check of a single
+    camera, whose every estimate is a match that another view must confirm."""
     depth = np.stack([d for d, _ in estimates])
     baseline = np.array([b for _, b in estimates])[:, None, None]
     valid = depth > 0
@@ -167,24 +176,75 @@ def combine_depths(estimates: list[tuple[np.ndarray, float]], focal: float, conf
     support = (agree * weight[None, :]).sum(axis=1)
     anchor = np.argmax(agree.sum(axis=1) + support / (weight.sum(0) + 1e-12), axis=0)  # most agree; then weight
     members = np.take_along_axis(agree, anchor[None, None], axis=0)[0] * weight
-    total = members.sum(0)
+    total = np.where((members > 0).sum(0) >= min_agree, members.sum(0), 0.0)
     return np.where(total > 0, (members * depth).sum(0) / np.maximum(total, 1e-12), 0.0).astype(np.float32)
 
 
-class _Rectified:
-    """The registered frames' rectified stereo pairs, read on demand; the `keep` most recently read are held (a
-    frame is matched with its neighbours along the track), so memory does not grow with the number of images."""
+class _Frames:
+    """The registered frames' pinhole images (a rig's rectified pair, or a single camera's undistorted image), read
+    on demand; the `keep` most recently read are held (a frame is matched with its neighbours, which are mostly
+    near it in time), so memory does not grow with the number of images."""
 
-    def __init__(self, images: ImageSet, rect: Rectifier, *, keep: int) -> None:
-        self.images, self.rect, self.keep, self.held = images, rect, keep, {}
+    def __init__(self, images: ImageSet, rect: Rectifier | None, undistort, *, keep: int) -> None:
+        self.images, self.rect, self.undistort, self.keep, self.held = images, rect, undistort, keep, {}
 
-    def pair(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+    def frame(self, name: str) -> tuple[np.ndarray, ...]:
         if name not in self.held:
-            self.held[name] = self.rect.rectify(cv2.imread(str(self.images.root / "left" / name)),
-                                                cv2.imread(str(self.images.root / "right" / name)))
+            left = cv2.imread(str(self.images.root / "left" / name))
+            if self.rect is not None:
+                self.held[name] = self.rect.rectify(left, cv2.imread(str(self.images.root / "right" / name)))
+            else:
+                self.held[name] = (cv2.remap(left, *self.undistort, cv2.INTER_LINEAR),)
             while len(self.held) > self.keep:
                 self.held.pop(next(iter(self.held)))
         return self.held[name]
+
+
+def undistortion_maps(cal) -> tuple[np.ndarray, np.ndarray]:
+    """Maps from a camera's distorted image to the pinhole image of the same K."""
+    size = (cal.width, cal.height)
+    if cal.distortion_model in ("equidistant", "fisheye"):
+        return cv2.fisheye.initUndistortRectifyMap(cal.K, np.asarray(cal.D, float)[:4], np.eye(3), cal.K, size, cv2.CV_32FC1)
+    return cv2.initUndistortRectifyMap(cal.K, np.asarray(cal.D, float), None, cal.K, size, cv2.CV_32FC1)
+
+
+def view_depths(sparse: SparseModel, names: list[str], cameras: list[np.ndarray]) -> list[np.ndarray]:
+    """Per registered left image, the depths (along its optical axis) of the SfM points it observes."""
+    rec = sparse.reconstruction
+    by_name = {im.name: im for im in rec.images.values()}
+    out = []
+    for name, camera in zip(names, cameras):
+        im = by_name[f"left/{name}"]
+        ids = [p.point3D_id for p in im.points2D if p.has_point3D()]
+        xyz = np.array([rec.points3D[i].xyz for i in ids]).reshape(-1, 3)
+        out.append((xyz - camera[:3, 3]) @ camera[:3, 2])
+    return out
+
+
+def choose_neighbours(sparse: SparseModel, names: list[str], stations: list[np.ndarray], depth: list[float],
+                      motion: MotionDepth, count: int) -> list[list[int]]:
+    """Per registered frame, the `count` other frames that share the most SfM points with its left image among
+    those that pair with it (`MotionDepth.pairs_with` at its median depth), as COLMAP and OpenMVS choose their
+    neighbour views."""
+    rec = sparse.reconstruction
+    index = {f"left/{n}": i for i, n in enumerate(names)}
+    seen_by: dict[int, list[int]] = {}
+    for im in rec.images.values():
+        i = index.get(im.name)
+        if i is not None:
+            for p in im.points2D:
+                if p.has_point3D():
+                    seen_by.setdefault(p.point3D_id, []).append(i)
+    shared = np.zeros((len(names), len(names)), np.int32)
+    for views in seen_by.values():
+        views = np.unique(views)
+        shared[np.ix_(views, views)] += 1
+    out = []
+    for i in range(len(names)):
+        ok = [j for j in range(len(names)) if j != i and shared[i, j] > 0
+              and motion.pairs_with(stations[i], stations[j], depth[i])]
+        out.append(sorted(ok, key=lambda j: (-shared[i, j], abs(j - i)))[:count])
+    return out
 
 
 def _agreeing_left_depth(right: np.ndarray, left: np.ndarray, focal: float, baseline: float,
@@ -222,27 +282,34 @@ def canonical_order(mesh: o3d.geometry.TriangleMesh) -> o3d.geometry.TriangleMes
     return out
 
 
-def fuse_stereo(images: ImageSet, sparse: SparseModel, config: ReconstructConfig, world_align=None) -> o3d.geometry.TriangleMesh:
-    """TSDF fusion of every registered pair's depth maps out to the fusion range, the mesh cropped to what the left
-    images see within max_depth; world_align (4 × 4) maps the model into the output frame. With `motion_stereo`,
-    each left depth map combines the rig's with motion stereo against both images of the `motion_neighbors`
-    registered frames before and after it along the track, and the right map takes the left's depth where both
-    see a point."""
-    rect = Rectifier.from_calibrations(images.left, images.right, images.right_from_left)
-    depths = PairDepth(rect, config)
-    motion = MotionDepth(rect.K, images.left.width, images.left.height, config)
-    focal = rect.K[0, 0]
-    rig_nearest = focal * rect.baseline / depths.disparities
+def fuse(images: ImageSet, sparse: SparseModel, config: ReconstructConfig, world_align=None) -> o3d.geometry.TriangleMesh:
+    """Dense model of any registered image set: per registered frame, depth maps by SGBM against its neighbour
+    frames (`choose_neighbours`: shared SfM points, triangulation angle, viewing direction) and, for a rig, its own
+    pair; fused in a TSDF out to the fusion range, the mesh cropped to what the left images see within max_depth.
+    A rig's left depth combines its own pair's with the neighbours' (`combine_depths`), and its right map takes the
+    left's depth where both see a point; a single camera's depth is kept only where two neighbours agree
+    (geometric consistency). world_align (4 × 4) maps the model into the output frame."""
+    rig = images.stereo and images.right_from_left is not None and images.right is not None
+    cal = images.left if images.left is not None else calibration_of_camera(next(iter(sparse.reconstruction.cameras.values())))
+    rect = Rectifier.from_calibrations(images.left, images.right, images.right_from_left) if rig else None
+    K = rect.K if rig else cal.K
+    align = np.eye(4) if world_align is None else world_align
+    names = [n for n in images.names if n in sparse.world_from_left]
+    cameras = [align @ sparse.world_from_left[n] for n in names]  # world ← left camera
+    depths = view_depths(sparse, names, cameras)
+    stations = [camera @ rect.left_from_rect for camera in cameras] if rig else cameras  # world ← pinhole left camera
+    motion = MotionDepth(K, cal.width, cal.height, config if rig else replace(config, sgbm_uniqueness=config.sgbm_uniqueness_checked))
+    median = [float(np.median(d)) if len(d) else config.max_depth for d in depths]
+    count = config.dense_neighbors if rig else 2 * config.dense_neighbors  # as many depth estimates per view
+    neighbours = choose_neighbours(sparse, names, stations, median, motion, count) if config.motion_stereo or not rig else [[]] * len(names)
+    pair = PairDepth(rect, config) if rig else None
+    focal = K[0, 0]
     device = o3d.core.Device("CPU:0")
     vbg = o3d.t.geometry.VoxelBlockGrid(attr_names=("tsdf", "weight", "color"), attr_dtypes=(o3d.core.float32,) * 3,
                                         attr_channels=((1), (1), (3)), voxel_size=config.voxel, block_resolution=16,
                                         block_count=50000, device=device)
-    intrinsic = o3d.core.Tensor(rect.K, o3d.core.float64)
-    align = np.eye(4) if world_align is None else world_align
-    names = [n for n in images.names if n in sparse.world_from_left]
-    cameras = [align @ sparse.world_from_left[n] for n in names]  # world ← left camera
-    poses = [camera @ rect.left_from_rect for camera in cameras]  # world ← rectified left camera
-    frames = _Rectified(images, rect, keep=2 * config.motion_neighbors + 1)
+    intrinsic = o3d.core.Tensor(K, o3d.core.float64)
+    frames = _Frames(images, rect, None if rig else undistortion_maps(cal), keep=2 * count + 1)
     trunc = config.tsdf_truncation
 
     def integrate(depth: np.ndarray, image: np.ndarray, world_from_view: np.ndarray) -> None:
@@ -253,48 +320,47 @@ def fuse_stereo(images: ImageSet, sparse: SparseModel, config: ReconstructConfig
         c_img = o3d.t.geometry.Image(o3d.core.Tensor(cv2.cvtColor(image, cv2.COLOR_BGR2RGB).astype(np.float32) / 255.0))
         blocks = vbg.compute_unique_block_coordinates(d_img, intrinsic, extrinsic, 1.0, config.fusion_range,
                                                       trunc_voxel_multiplier=trunc)
+        if blocks.shape[0] == 0:  # no voxel block in reach of its depths: nothing to fuse (Open3D would raise)
+            return
         vbg.integrate(blocks, d_img, c_img, intrinsic, intrinsic, extrinsic, 1.0, config.fusion_range,
                       trunc_voxel_multiplier=trunc)
 
-    with progress("fusing stereo depth", total=len(names)) as advance:
+    with progress("dense depth and fusion", total=len(names)) as advance:
         for i, name in enumerate(names):
             advance(1)
-            left, right = frames.pair(name)
-            pose = poses[i]
-            (depth, _, _), *others = depths.views(left, right)
-            if config.motion_stereo and (depth > 0).sum() >= MIN_DEPTH_PIXELS:
-                nearest = max(rig_nearest, NEAR_MARGIN * float(np.percentile(depth[depth > 0], 1)))
-                estimates = [(depth, rect.baseline)]
-                k = config.motion_neighbors
-                for j in [*range(max(0, i - k), i), *range(i + 1, min(len(names), i + k + 1))]:
-                    for image, world_from_view in zip(frames.pair(names[j]), (poses[j], poses[j] @ depths.left_from_right)):
-                        fine = motion.depth((left, pose), (image, world_from_view), nearest)
+            images_i = frames.frame(name)
+            pose = stations[i]
+            estimates, others = [], []
+            if rig:
+                (depth, _, _), *others = pair.views(*images_i)
+                estimates.append((depth, rect.baseline))
+                nearest = max(focal * rect.baseline / pair.disparities,
+                              NEAR_MARGIN * float(np.percentile(depth[depth > 0], 1))) if (depth > 0).any() else None
+                if (depth > 0).sum() < MIN_DEPTH_PIXELS:
+                    nearest = None
+            else:
+                nearest = NEAR_MARGIN * float(np.percentile(depths[i], 1)) if len(depths[i]) else None
+            if nearest is not None:
+                for j in neighbours[i]:
+                    views = frames.frame(names[j])
+                    for image, world_from_view in zip(views, (stations[j], stations[j] @ pair.left_from_right) if rig else (stations[j],)):
+                        if not motion.pairs_with(pose, world_from_view, median[i]):
+                            continue
+                        fine = motion.depth((images_i[0], pose), (image, world_from_view), nearest)
                         if fine is not None:
                             estimates.append((fine, float(np.linalg.norm(world_from_view[:3, 3] - pose[:3, 3]))))
-                depth = combine_depths(estimates, focal, config)
-                others = [(_agreeing_left_depth(d, depth, focal, rect.baseline, config), img, rect_from_view)
-                          for d, img, rect_from_view in others]
-            integrate(depth, left, pose)
+            if not estimates:
+                continue
+            depth = combine_depths(estimates, focal, config, min_agree=1 if rig else 2)
+            others = [(_agreeing_left_depth(d, depth, focal, rect.baseline, config), img, rect_from_view)
+                      for d, img, rect_from_view in others] if len(estimates) > 1 else others
+            integrate(depth, images_i[0], pose)
             for d, image, rect_from_view in others:
                 integrate(d, image, pose @ rect_from_view)
-    mesh = canonical_order(vbg.extract_triangle_mesh(weight_threshold=config.tsdf_weight_threshold).to_legacy())
-    seen = seen_within(np.asarray(mesh.vertices), mesh, cameras, images.left, config.max_depth,
+    maps_per_frame = 2 if rig and config.right_depth else 1
+    threshold = config.tsdf_weight_threshold * maps_per_frame / 2
+    mesh = canonical_order(vbg.extract_triangle_mesh(weight_threshold=threshold).to_legacy())
+    seen = seen_within(np.asarray(mesh.vertices), mesh, cameras, cal, config.max_depth,
                        occlusion_tolerance=config.crop_occlusion_tolerance)
     mesh.remove_vertices_by_mask(~seen)
-    return mesh
-
-
-def mesh_from_points(sparse: SparseModel, world_align=None) -> o3d.geometry.TriangleMesh:
-    """Mono images: screened Poisson over the SfM points (coarse, but a model)."""
-    pts = np.array([p.xyz for p in sparse.reconstruction.points3D.values()])
-    cols = np.array([p.color for p in sparse.reconstruction.points3D.values()]) / 255.0
-    if world_align is not None:
-        pts = pts @ world_align[:3, :3].T + world_align[:3, 3]
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
-    pcd.colors = o3d.utility.Vector3dVector(cols)
-    pcd.estimate_normals()
-    pcd.orient_normals_consistent_tangent_plane(10)
-    mesh, density = o3d.geometry.TriangleMesh.create_from_point_cloud_poisson(pcd, depth=8)
-    density = np.asarray(density)
-    mesh.remove_vertices_by_mask(density < np.quantile(density, 0.1))
     return mesh

@@ -38,6 +38,8 @@ class ImageSet:
     body_from_left: np.ndarray | None = None  # 4 × 4 camera mount (dive logs)
     total: int = 0  # images offered before the selection
     dropped: dict[str, int] = field(default_factory=dict)
+    relative_priors: np.ndarray | None = None  # (N, 3) left-camera centres from the dead reckoning (dive logs that
+    # have it): smooth relative motion, for a single camera's scale
 
     def paths(self, side: str = "left") -> list[Path]:
         return [self.root / side / n for n in self.names]
@@ -77,12 +79,15 @@ def _drop_poor(root: Path, names: list[str], measures: list[tuple[float, float]]
 
 
 def from_dive(log, root: Path, config: ReconstructConfig, *, region: tuple[np.ndarray, np.ndarray] | None) -> ImageSet:
-    """Stereo pairs of the log (streamed), with the left camera's navigation pose at each image."""
+    """Stereo pairs, or a single camera's images, of the log (streamed), with the left camera's navigation pose at
+    each image."""
     left, right, body_from_left, body_from_right = log.stereo_rig()
+    stereo = right is not None
     track = log.nav_track()
+    dead_reckoning = log.dead_reckoning_track() if not stereo else None
     names, times, poses, measures, total, outside = [], [], [], [], 0, 0
     total_pairs = sum(t.count for t in log.topics() if t.name == log.topic_for(Role.STEREO_LEFT))
-    with progress("reading stereo pairs", total=total_pairs) as advance:
+    with progress("reading images", total=total_pairs) as advance:
         for frame in log.stereo(start=config.start, stop=config.stop):
             total += 1
             advance(1)
@@ -95,23 +100,24 @@ def from_dive(log, root: Path, config: ReconstructConfig, *, region: tuple[np.nd
                 outside += 1
                 continue
             name = f"{len(names):06d}.jpg"
-            lft = correct(frame.left, config.clahe_clip) if config.correct else frame.left
-            rgt = correct(frame.right, config.clahe_clip) if config.correct else frame.right
-            _write(root / "left" / name, lft)
-            _write(root / "right" / name, rgt)
+            for side, img in (("left", frame.left), ("right", frame.right)) if stereo else (("left", frame.left),):
+                _write(root / side / name, correct(img, config.clahe_clip) if config.correct else img)
             measures.append(sharpness(frame.left))
             names.append(name)
             times.append(frame.t)
             poses.append(pose)
     if not names:
-        raise ReconstructionError(f"no stereo pair of {log.path} is selected ({total} offered, {outside} outside the "
+        raise ReconstructionError(f"no image of {log.path} is selected ({total} offered, {outside} outside the "
                                   "time window, region or navigation)", hint="widen --start/--stop or check --object")
-    keep, dropped = _drop_poor(root, names, measures, True, config)
+    keep, dropped = _drop_poor(root, names, measures, stereo, config)
     dropped["outside_selection"] = outside
-    poses_arr = np.array(poses)[keep]
-    return ImageSet(root, [names[i] for i in keep], True, left, right,
-                    np.linalg.inv(body_from_right) @ body_from_left, poses_arr[:, :3, 3], np.array(times)[keep],
-                    poses_arr, body_from_left, total, dropped)
+    poses_arr, times_kept = np.array(poses)[keep], np.array(times)[keep]
+    relative = None
+    if dead_reckoning is not None and dead_reckoning.covered(times_kept).all():
+        relative = camera_poses(dead_reckoning, body_from_left, times_kept, left).centres
+    return ImageSet(root, [names[i] for i in keep], stereo, left, right,
+                    np.linalg.inv(body_from_right) @ body_from_left if stereo else None, poses_arr[:, :3, 3],
+                    times_kept, poses_arr, body_from_left, total, dropped, relative_priors=relative)
 
 
 def load_calibration(path: Path) -> tuple[CameraCalibration, np.ndarray | None]:

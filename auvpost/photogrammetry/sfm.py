@@ -7,16 +7,20 @@ import contextlib
 import os
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import pycolmap
 
 from auvpost.io.records import CameraCalibration
-from auvpost.photogrammetry.config import ReconstructConfig
+from auvpost.photogrammetry.config import Mapper, ReconstructConfig
 from auvpost.photogrammetry.errors import ReconstructionError
 from auvpost.photogrammetry.images import ImageSet
+
+
+NOMINAL_STAND_OFF = 3.5  # the median viewing distance the length defaults are set for (photo passes 3 m above the
+# object's top, the camera tilted 25°): a model of arbitrary scale is brought to it
 
 
 @dataclass
@@ -27,6 +31,12 @@ class SparseModel:
     images: int
     seconds: dict[str, float]
     metric: bool  # scale from a rig baseline or priors; False: arbitrary
+
+    def moved(self, transform: np.ndarray) -> SparseModel:
+        """The same model in another frame (4 × 4 rigid: new ← current)."""
+        rec = pycolmap.Reconstruction(self.reconstruction)
+        rec.transform(pycolmap.Sim3d(1.0, pycolmap.Rotation3d(transform[:3, :3]), transform[:3, 3]))
+        return replace(self, reconstruction=rec, world_from_left={n: transform @ p for n, p in self.world_from_left.items()})
 
 
 # ROS CameraInfo distortion models → (COLMAP camera model, its distortion coefficients in ROS / OpenCV order).
@@ -96,6 +106,23 @@ def colmap_log(path: Path) -> Iterator[None]:
             os.replace(written[-1], path)
 
 
+def apply_rig(images: ImageSet, database: pycolmap.Database) -> None:
+    """A stereo pair's images (left/, right/) as one rig with its calibrated right ← left transform (COLMAP's
+    rig configuration); nothing for a single camera."""
+    if not (images.stereo and images.right_from_left is not None):
+        return
+    rig = pycolmap.RigConfig()
+    ref, other = pycolmap.RigConfigCamera(), pycolmap.RigConfigCamera()
+    ref.ref_sensor, ref.image_prefix = True, "left/"
+    other.ref_sensor, other.image_prefix = False, "right/"
+    rfl = images.right_from_left
+    other.cam_from_rig = pycolmap.Rigid3d(pycolmap.Rotation3d(rfl[:3, :3]), rfl[:3, 3])
+    if images.right is not None:
+        other.camera = colmap_camera(images.right)
+    rig.cameras = [ref, other]
+    pycolmap.apply_rig_config([rig], database)
+
+
 def run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_priors: bool = True) -> SparseModel:
     """Extract, match and map; returns the largest model. COLMAP's log: work/colmap.log."""
     with colmap_log(work / "colmap.log"):
@@ -115,24 +142,21 @@ def _run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_pri
     extraction = pycolmap.FeatureExtractionOptions()
     extraction.num_threads = -1
     extraction.sift.max_num_features = config.sift_max_features
+    extraction.sift.first_octave = config.sift_first_octave
     names = [f"left/{n}" for n in images.names] + ([f"right/{n}" for n in images.names] if images.stereo else [])
     t0 = time.perf_counter()
     pycolmap.extract_features(db, images.root, image_names=names, camera_mode=pycolmap.CameraMode.PER_FOLDER,
                               reader_options=reader, extraction_options=extraction)
     seconds["extract"] = time.perf_counter() - t0
     priors = images.priors if use_priors else None
+    # a single camera's scale comes from the priors: the dead reckoning's smooth relative motion gives it, not
+    # the filtered navigation's USBL jumps (2 % on a 9 m window of a held-out dive against 0.6 %); the model is then
+    # placed on the filtered navigation by a rigid fit
+    relative = use_priors and not images.stereo and images.relative_priors is not None
+    if relative:
+        priors = images.relative_priors
     with pycolmap.Database.open(db) as database:
-        if images.stereo and images.right_from_left is not None:
-            rig = pycolmap.RigConfig()
-            ref, other = pycolmap.RigConfigCamera(), pycolmap.RigConfigCamera()
-            ref.ref_sensor, ref.image_prefix = True, "left/"
-            other.ref_sensor, other.image_prefix = False, "right/"
-            rfl = images.right_from_left
-            other.cam_from_rig = pycolmap.Rigid3d(pycolmap.Rotation3d(rfl[:3, :3]), rfl[:3, 3])
-            if images.right is not None:
-                other.camera = colmap_camera(images.right)
-            rig.cameras = [ref, other]
-            pycolmap.apply_rig_config([rig], database)
+        apply_rig(images, database)
         if priors is not None:
             by_name = {im.name: im for im in database.read_all_images()}
             cov = np.eye(3) * config.prior_sigma ** 2
@@ -160,44 +184,83 @@ def _run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_pri
         opts.use_prior_position = True
     t0 = time.perf_counter()
     (work / "sparse").mkdir(exist_ok=True)
-    models = pycolmap.incremental_mapping(db, images.root, work / "sparse", opts)
+    if config.mapper == Mapper.GLOBAL:
+        glob = pycolmap.GlobalPipelineOptions()
+        glob.num_threads, glob.random_seed = -1, 0
+        models = pycolmap.global_mapping(db, images.root, work / "sparse", glob)
+    else:
+        models = pycolmap.incremental_mapping(db, images.root, work / "sparse", opts)
     seconds["map"] = time.perf_counter() - t0
     if not models:
         raise ReconstructionError("SfM registered no images", hint="check the overlap of the images and their texture")
     rec = max(models.values(), key=lambda r: r.num_reg_images())
     if images.stereo and images.right_from_left is not None:
         _restore_rig_scale(rec, float(np.linalg.norm(images.right_from_left[:3, 3])))
+    if relative:
+        _place_rigidly(rec, images)
+    metric = images.right_from_left is not None or priors is not None
+    if not metric:
+        _normalise_scale(rec)
     poses = {}
     for im in rec.images.values():
         if im.has_pose and im.name.startswith("left/"):
-            cam_from_world = im.cam_from_world().matrix() if callable(im.cam_from_world) else im.cam_from_world.matrix()
             m = np.eye(4)
-            m[:3, :4] = cam_from_world
+            m[:3, :4] = _cam_from_world(im).matrix()
             poses[im.name[5:]] = np.linalg.inv(m)
-    return SparseModel(rec, poses, rec.num_reg_images(), len(names), seconds,
-                       metric=images.right_from_left is not None or priors is not None)
+    return SparseModel(rec, poses, rec.num_reg_images(), len(names), seconds, metric=metric)
 
 
-def _centres(rec: pycolmap.Reconstruction) -> dict[str, np.ndarray]:
-    out = {}
-    for im in rec.images.values():
-        if im.has_pose:
-            cam_from_world = im.cam_from_world() if callable(im.cam_from_world) else im.cam_from_world
-            out[im.name] = cam_from_world.inverse().translation
-    return out
+def _cam_from_world(im: pycolmap.Image) -> pycolmap.Rigid3d:
+    """An image's pose (a method in pycolmap ≥ 3.12, an attribute before)."""
+    return im.cam_from_world() if callable(im.cam_from_world) else im.cam_from_world
+
+
+def centres(rec: pycolmap.Reconstruction) -> dict[str, np.ndarray]:
+    """Image name → camera centre (world), for the registered images."""
+    return {im.name: _cam_from_world(im).inverse().translation for im in rec.images.values() if im.has_pose}
 
 
 def _restore_rig_scale(rec: pycolmap.Reconstruction, baseline: float) -> None:
     """Scale the model so that its stereo pairs are the calibrated baseline apart. COLMAP aligns a model to its
     position priors by a similarity, which scales the rig with it (its baseline then stays fixed in the bundle
     adjustment): 3 % long on a held-out dive. The scale is about the cameras' centroid, which the priors placed."""
-    centres = _centres(rec)
-    pairs = [(centres[n], centres["left/" + n[6:]]) for n in centres if n.startswith("right/") and "left/" + n[6:] in centres]
+    at = centres(rec)
+    pairs = [(at[n], at["left/" + n[6:]]) for n in at if n.startswith("right/") and "left/" + n[6:] in at]
     if not pairs or baseline <= 0:
         return
     scale = baseline / float(np.median([np.linalg.norm(r - left) for r, left in pairs]))
-    c0 = np.mean(list(centres.values()), axis=0)
+    c0 = np.mean(list(at.values()), axis=0)
     rec.transform(pycolmap.Sim3d(scale, pycolmap.Rotation3d(np.eye(3)), (1.0 - scale) * c0))
+
+
+def _normalise_scale(rec: pycolmap.Reconstruction) -> None:
+    """Scale a model of arbitrary scale (images alone) so that its median viewing distance is NOMINAL_STAND_OFF:
+    every length of the configuration (voxel, depth range, tolerances) then means for it what it means for the
+    dives it was set on, and its units stay arbitrary (metrics.json says so)."""
+    depths = []
+    for im in rec.images.values():
+        if im.has_pose:
+            pose = _cam_from_world(im).matrix()
+            xyz = np.array([rec.points3D[p.point3D_id].xyz for p in im.points2D if p.has_point3D()]).reshape(-1, 3)
+            depths.append(xyz @ pose[2, :3] + pose[2, 3])
+    median = float(np.median(np.concatenate(depths))) if depths else 0.0
+    if median > 0:
+        rec.transform(pycolmap.Sim3d(NOMINAL_STAND_OFF / median, pycolmap.Rotation3d(np.eye(3)), np.zeros(3)))
+
+
+def _place_rigidly(rec: pycolmap.Reconstruction, images: ImageSet) -> None:
+    """Move the model (rotation and translation, its scale kept) so that its left cameras best fit the filtered
+    navigation's centres."""
+    at = centres(rec)
+    names = [n for n in images.names if f"left/{n}" in at]
+    if len(names) < 3:
+        return
+    index = {n: i for i, n in enumerate(images.names)}
+    src = np.array([at[f"left/{n}"] for n in names])
+    dst = images.priors[[index[n] for n in names]]
+    _, r, _ = similarity(src, dst)
+    t = dst.mean(0) - r @ src.mean(0)
+    rec.transform(pycolmap.Sim3d(1.0, pycolmap.Rotation3d(r), t))
 
 
 def similarity(src: np.ndarray, dst: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:

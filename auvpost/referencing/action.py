@@ -66,6 +66,9 @@ def _reference_dive(log: DiveLog, sets: list[CpSet], rc: ReferenceConfig, truth:
     """Both passes over the stereo pairs (streamed; a row per frame is kept): every frame under the database
     prior, then the frames left unreferenced near a referenced one under the tracking prior."""
     left, right, body_from_left, body_from_right = log.stereo_rig()
+    if right is None:
+        raise ReferencingError(f"{log.path} has one camera; referencing triangulates the CPs with a stereo pair",
+                               hint="give a log with a stereo pair (name its topics with --left-topic/--right-topic)")
     rect = Rectifier.from_calibrations(left, right, np.linalg.inv(body_from_right) @ body_from_left)
     left_from_rect = rect.left_from_rect
     rect_from_body = np.linalg.inv(body_from_left @ left_from_rect)

@@ -40,6 +40,13 @@ class MbesConfig:
                       non_negative=("range_noise", "range_noise_rel", "dropout", "flagged"))
 
 
+class CameraRig(StrEnum):
+    """The cameras of the photo passes: a calibrated stereo pair, or one camera (most ROVs and many AUVs)."""
+
+    STEREO = "stereo"
+    MONO = "mono"
+
+
 class ScanMessage(StrEnum):
     """How the scanning sonar's driver logs a scan line (one point per range bin along the beam)."""
 
@@ -161,6 +168,7 @@ class ScannerSimConfig:
 
 @dataclass
 class CameraConfig:
+    rig: CameraRig = CameraRig.STEREO  # mono: the left camera alone, on /camera/image_raw
     width: int = 640
     height: int = 480
     hfov_deg: float = 70.0

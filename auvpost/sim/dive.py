@@ -23,7 +23,7 @@ from auvpost.io.nav import GapPolicy, NavTrack
 from auvpost.io.writer import LogWriter
 from auvpost.io.xtf import XtfWriter
 from auvpost.progress import progress
-from auvpost.sim.config import SceneKind, ScanMessage, SimConfig, SonarMessage
+from auvpost.sim.config import CameraRig, SceneKind, ScanMessage, SimConfig, SonarMessage
 from auvpost.sim.errors import SimulationError
 from auvpost.sim.mission import Phase, build_trajectory, sidescan_range
 from auvpost.sim.scanner import SCANNER_FRAME, LaserScanner
@@ -145,8 +145,9 @@ def _write_log(path: Path, scene: Scene, traj, nav, config: SimConfig) -> np.nda
                 tfs = [Transform(BODY, "mbes", np.asarray(config.mbes.mount_xyz, float), mount)]
                 if renderer is not None:
                     rq = matrix_to_quat(renderer.r_bc)
-                    tfs += [Transform(BODY, "camera_left_optical", renderer.left_mount, rq),
-                            Transform(BODY, "camera_right_optical", renderer.right_mount, rq)]
+                    tfs += [Transform(BODY, renderer.left_cal.frame_id, renderer.left_mount, rq)]
+                    if config.camera.rig is CameraRig.STEREO:
+                        tfs.append(Transform(BODY, renderer.right_cal.frame_id, renderer.right_mount, rq))
                 if fls is not None:
                     tfs.append(Transform(BODY, "fls", fls.mount, matrix_to_quat(fls.r_bs)))
                 if scanner is not None:
@@ -212,13 +213,16 @@ def _write_log(path: Path, scene: Scene, traj, nav, config: SimConfig) -> np.nda
             elif stream == "image":
                 t = float(streams["image"][i])
                 pos, quat, _ = truth.interpolate([t])
-                for side, cal in (("left", renderer.left_cal), ("right", renderer.right_cal)):
+                cameras = [("left", renderer.left_cal, "/stereo/left"), ("right", renderer.right_cal, "/stereo/right")]
+                if config.camera.rig is CameraRig.MONO:
+                    cameras = [("left", renderer.left_cal, "/camera")]
+                for side, cal, ns in cameras:
                     pix = renderer.render(pos[0], quat[0], side, np.random.default_rng([config.seed, 6, i, side == "right"]))
                     compression = "jpeg" if config.camera.jpeg_quality > 0 else None
                     mtype, msg = encode.image(w, t, cal.frame_id, pix, compression=compression, quality=config.camera.jpeg_quality)
                     suffix = "/image_raw/compressed" if compression else "/image_raw"
-                    w.write(f"/stereo/{side}{suffix}", mtype, t_rec, msg)
-                    w.write(f"/stereo/{side}/camera_info", "sensor_msgs/msg/CameraInfo", t_rec, encode.camera_info(w, t, cal))
+                    w.write(f"{ns}{suffix}", mtype, t_rec, msg)
+                    w.write(f"{ns}/camera_info", "sensor_msgs/msg/CameraInfo", t_rec, encode.camera_info(w, t, cal))
     times = np.unique(np.concatenate([nav.t, streams["sonar"], streams.get("image", np.zeros(0)), streams.get("scan", np.zeros(0))]))
     return times
 

@@ -10,7 +10,7 @@ import open3d as o3d
 
 from auvpost.geometry import quat_to_matrix
 from auvpost.io.records import CameraCalibration
-from auvpost.sim.config import CameraConfig, MbesConfig
+from auvpost.sim.config import CameraConfig, CameraRig, MbesConfig
 from auvpost.sim.scene import Scene
 from auvpost.sim.texture import albedo
 
@@ -124,6 +124,8 @@ def calibrations(cfg: CameraConfig) -> tuple[CameraCalibration, CameraCalibratio
     P_right = P_left.copy()
     P_right[0, 3] = -f * cfg.baseline
     mk = lambda P, frame: CameraCalibration(cfg.width, cfg.height, K, D, np.eye(3), P, "plumb_bob", frame)  # noqa: E731
+    if cfg.rig is CameraRig.MONO:
+        return mk(P_left, "camera_optical"), mk(P_right, "camera_right_optical")
     return mk(P_left, "camera_left_optical"), mk(P_right, "camera_right_optical")
 
 

@@ -99,6 +99,19 @@ def test_combined_depth_is_the_precision_weighted_mean_of_the_estimates_that_agr
     assert (np.abs(combined - truth)[wrong] < 0.1).mean() > 0.99  # the false matches are left out
 
 
+def test_a_single_cameras_depth_needs_two_views_that_agree():
+    """Geometric consistency: a pixel with one estimate only, or with two that disagree, gets no depth; two that
+    agree give their inverse-variance mean."""
+    config, focal = ReconstructConfig(), 450.0
+    truth = np.full((3, 3), 4.0)
+    a, b = truth.copy(), truth.copy()
+    b[0, :] = 0.0  # row 0: one estimate only
+    b[1, :] = 4.5  # row 1: the second view disagrees (0.5 m, far beyond the gate)
+    combined = combine_depths([(a, 0.6), (b, 1.2)], focal, config, min_agree=2)
+    assert (combined[:2] == 0).all() and np.allclose(combined[2], 4.0)
+    assert (combine_depths([(a, 0.6), (b, 1.2)], focal, config)[:2] > 0).all()  # a rig's estimate stands alone
+
+
 def test_right_map_takes_the_left_depth_of_the_same_points(stations):
     """Where the left image sees the right one's point, the right map carries the left's (here: motion-stereo)
     depth: on the true surface, finer than the rig's own; a wrong column shift would take the depth of other points."""

@@ -1,4 +1,5 @@
-"""`auvpost reconstruct` on part of the sample dive's photo passes, and on a bare folder of images."""
+"""`auvpost reconstruct` on part of the sample dive's photo passes, delivered in the referenced object's frame
+(a bare folder of images: tests/photogrammetry/test_mono.py)."""
 
 from __future__ import annotations
 
@@ -6,14 +7,12 @@ import csv
 import json
 import shutil
 
-import cv2
 import numpy as np
 import open3d as o3d
 import pytest
 import trimesh
 import yaml
 
-from auvpost.io.bag import DiveLog
 from tests.conftest import SAMPLE
 from tests.helpers import assert_clean_error, run_cli
 
@@ -22,10 +21,12 @@ FAST = {"reconstruct": {"sift_max_features": 2048, "spatial_neighbors": 10, "tar
 
 @pytest.fixture(scope="module")
 def model(tmp_path_factory):
-    """13 s of the photo passes: 26 stereo pairs over the manifold."""
+    """13 s of the photo passes: 26 stereo pairs over the manifold, after `reference`, delivered in the referenced
+    object's frame."""
     root = tmp_path_factory.mktemp("reconstruct")
-    cfg = root / "fast.yaml"
-    cfg.write_text(yaml.safe_dump(FAST))
+    assert run_cli("reference", SAMPLE, "--out", root).exit_code == 0
+    cfg = root / "object.yaml"
+    cfg.write_text(yaml.safe_dump({"reconstruct": {**FAST["reconstruct"], "frame": "object"}}))
     result = run_cli("reconstruct", SAMPLE, "--out", root, "--start", "150", "--stop", "163", "--config", cfg)
     assert result.exit_code == 0, result.stderr
     return root / "reconstruct"
@@ -37,8 +38,10 @@ def test_registration_scale_and_accuracy_against_the_truth(model):
     assert m["registered_share"] >= 0.95
     assert m["scale_reference"] == "truth" and m["scale_error"] < 0.005
     assert m["camera_position_rmse_m"] < 0.05  # the refined cameras against the true ones
-    # the delivered model sits where the navigation put it: decimetres off the truth, not centimetres nor metres
-    assert 0.0 < m["placement_error_m"] < 1.0 and m["placement_error_deg"] < 5.0
+    # placed through the referenced frames' CP fits, the model sits on the object within centimetres (through the
+    # navigation and the object database it would be 0.1–0.5 m off)
+    assert m["frame"] == "object manifold_1" and m["placement_frames"] >= 3
+    assert m["placement_error_m"] <= 0.05 and m["placement_error_deg"] < 1.0, (m["placement_error_m"], m["placement_error_deg"])
     # 13 s of passes see much of the object from one side only: the model is accurate (median 1.2 cm, 97 % of it
     # within 5 cm of the truth), its completeness is what these images allow (the whole dive: docs/reconstruct.md)
     assert m["accuracy_median_m"] < 0.03 and m["precision"]["0.05"] > 0.9
@@ -61,22 +64,8 @@ def test_outputs_reload_with_their_texture(model):
     assert {"cameras.bin", "images.bin", "points3D.bin"} <= {p.name for p in sparse.iterdir()}
     with (model / "cameras.csv").open() as fh:
         rows = list(csv.DictReader(fh))
+    # the navigation's centres, moved into the object's frame by the same placement, stay within its error
     assert len(rows) >= 0.95 * 26 and all(float(r["nav_difference_m"]) < 1.0 for r in rows)
-
-
-def test_a_folder_of_images_without_navigation(tmp_path):
-    """Mono images, no calibration, no poses: still a model, at an arbitrary scale, said so."""
-    folder = tmp_path / "images"
-    folder.mkdir()
-    with DiveLog(SAMPLE / "dive.mcap") as log:
-        for i, frame in enumerate(log.stereo(start=150, stop=162)):
-            cv2.imwrite(str(folder / f"img_{i:03d}.png"), frame.left)
-    result = run_cli("reconstruct", folder, "--out", tmp_path / "ws")
-    assert result.exit_code == 0, result.stderr
-    m = json.loads((tmp_path / "ws" / "reconstruct" / "metrics.json").read_text())
-    assert not m["stereo"] and not m["metric_scale"] and "arbitrary" in m["scale_reference"]
-    assert m["registered_share"] >= 0.9 and m["triangles"] > 100
-    assert (tmp_path / "ws" / "reconstruct" / "model.glb").exists()
 
 
 def test_bad_inputs_are_one_line(tmp_path):
@@ -92,3 +81,9 @@ def test_bad_inputs_are_one_line(tmp_path):
             o3d.io.write_image(str(bad / side / f"{i}.png"), o3d.geometry.Image(np.zeros((8, 8, 3), np.uint8)))
     (bad / "calibration.yaml").write_text("width: 8\n")
     assert_clean_error(run_cli("reconstruct", bad, "--out", tmp_path / "ws2"), "invalid calibration")
+
+
+def test_the_object_frame_needs_the_referencing(tmp_path):
+    cfg = tmp_path / "object.yaml"
+    cfg.write_text(yaml.safe_dump({"reconstruct": {"frame": "object"}}))
+    assert_clean_error(run_cli("reconstruct", SAMPLE, "--out", tmp_path, "--config", cfg), "auvpost reference")
