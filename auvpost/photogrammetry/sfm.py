@@ -17,6 +17,7 @@ from auvpost.io.records import CameraCalibration
 from auvpost.photogrammetry.config import Mapper, ReconstructConfig
 from auvpost.photogrammetry.errors import ReconstructionError
 from auvpost.photogrammetry.images import ImageSet
+from auvpost.progress import progress
 
 
 NOMINAL_STAND_OFF = 3.5  # the median viewing distance the length defaults are set for (photo passes 3 m above the
@@ -125,11 +126,11 @@ def apply_rig(images: ImageSet, database: pycolmap.Database) -> None:
 
 def run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_priors: bool = True) -> SparseModel:
     """Extract, match and map; returns the largest model. COLMAP's log: work/colmap.log."""
-    with colmap_log(work / "colmap.log"):
-        return _run_sfm(images, work, config, use_priors=use_priors)
+    with colmap_log(work / "colmap.log"), progress("SfM: extract, match, map", total=3) as advance:
+        return _run_sfm(images, work, config, use_priors=use_priors, advance=advance)
 
 
-def _run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_priors: bool) -> SparseModel:
+def _run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_priors: bool, advance) -> SparseModel:
     db = work / "database.db"
     db.unlink(missing_ok=True)
     seconds: dict[str, float] = {}
@@ -148,6 +149,7 @@ def _run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_pri
     pycolmap.extract_features(db, images.root, image_names=names, camera_mode=pycolmap.CameraMode.PER_FOLDER,
                               reader_options=reader, extraction_options=extraction)
     seconds["extract"] = time.perf_counter() - t0
+    advance(1)
     priors = images.priors if use_priors else None
     # a single camera's scale comes from the priors: the dead reckoning's smooth relative motion gives it, not
     # the filtered navigation's USBL jumps (2 % on a 9 m window of a held-out dive against 0.6 %); the model is then
@@ -174,6 +176,7 @@ def _run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_pri
         spatial.max_num_neighbors, spatial.max_distance, spatial.ignore_z = config.spatial_neighbors, config.spatial_max_distance, False
         pycolmap.match_spatial(db, pairing_options=spatial)
     seconds["match"] = time.perf_counter() - t0
+    advance(1)
     opts = pycolmap.IncrementalPipelineOptions()
     opts.num_threads = -1
     opts.random_seed = 0
@@ -191,6 +194,7 @@ def _run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_pri
     else:
         models = pycolmap.incremental_mapping(db, images.root, work / "sparse", opts)
     seconds["map"] = time.perf_counter() - t0
+    advance(1)
     if not models:
         raise ReconstructionError("SfM registered no images", hint="check the overlap of the images and their texture")
     rec = max(models.values(), key=lambda r: r.num_reg_images())

@@ -13,6 +13,7 @@ from PIL import Image
 
 from auvpost.geometry import project_to_camera
 from auvpost.io.workspace import atomic_path
+from auvpost.progress import progress
 
 
 def best_views(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray, poses: list[np.ndarray], cal,
@@ -69,28 +70,31 @@ def bake(mesh: o3d.geometry.TriangleMesh, image_paths: list[Path], poses: list[n
     inside = gu + gv <= 1.0
     gu, gv = gu[inside], gv[inside]
     bary = np.stack([1 - gu - gv, gu, gv], 1)  # weights of corners 0, 1, 2
-    for j in np.unique(view):
-        tris = np.flatnonzero(view == j)
-        pts = np.einsum("sk,tkd->tsd", bary, v[f[tris]]).reshape(-1, 3)
-        tex = np.einsum("sk,tkd->tsd", bary, np.stack([t0[tris], t1[tris], t2[tris]], 1)).reshape(-1, 2)
-        if j < 0:
-            if colours is None:
-                continue
-            rgb = (np.einsum("sk,tkd->tsd", bary, colours[f[tris]]).reshape(-1, 3) * 255).astype(np.uint8)
-        else:
-            img = cv2.imread(str(image_paths[j]))
-            pose = np.linalg.inv(poses[j])
-            rvec, tvec = cv2.Rodrigues(pose[:3, :3])[0], pose[:3, 3]
-            if cal.distortion_model == "equidistant":  # the fisheye model has its own projection
-                uv, _ = cv2.fisheye.projectPoints(pts.reshape(-1, 1, 3), rvec, tvec, cal.K, np.asarray(cal.D, float))
+    views = np.unique(view)
+    with progress("baking the texture", total=len(views)) as advance:
+        for j in views:
+            advance(1)
+            tris = np.flatnonzero(view == j)
+            pts = np.einsum("sk,tkd->tsd", bary, v[f[tris]]).reshape(-1, 3)
+            tex = np.einsum("sk,tkd->tsd", bary, np.stack([t0[tris], t1[tris], t2[tris]], 1)).reshape(-1, 2)
+            if j < 0:
+                if colours is None:
+                    continue
+                rgb = (np.einsum("sk,tkd->tsd", bary, colours[f[tris]]).reshape(-1, 3) * 255).astype(np.uint8)
             else:
-                uv, _ = cv2.projectPoints(pts, rvec, tvec, cal.K, cal.D)
-            uv = uv.reshape(-1, 2).astype(np.float32)
-            bgr = np.concatenate([cv2.remap(img, c[:, :1], c[:, 1:], cv2.INTER_LINEAR).reshape(-1, 3)
-                                  for c in np.array_split(uv, max(1, len(uv) // 30000 + 1))])  # remap's size limit
-            rgb = bgr[:, ::-1]
-        px = np.clip(tex.astype(np.int64), 0, size - 1)
-        texture[px[:, 1], px[:, 0]] = rgb
+                img = cv2.imread(str(image_paths[j]))
+                pose = np.linalg.inv(poses[j])
+                rvec, tvec = cv2.Rodrigues(pose[:3, :3])[0], pose[:3, 3]
+                if cal.distortion_model == "equidistant":  # the fisheye model has its own projection
+                    uv, _ = cv2.fisheye.projectPoints(pts.reshape(-1, 1, 3), rvec, tvec, cal.K, np.asarray(cal.D, float))
+                else:
+                    uv, _ = cv2.projectPoints(pts, rvec, tvec, cal.K, cal.D)
+                uv = uv.reshape(-1, 2).astype(np.float32)
+                bgr = np.concatenate([cv2.remap(img, c[:, :1], c[:, 1:], cv2.INTER_LINEAR).reshape(-1, 3)
+                                      for c in np.array_split(uv, max(1, len(uv) // 30000 + 1))])  # remap's size limit
+                rgb = bgr[:, ::-1]
+            px = np.clip(tex.astype(np.int64), 0, size - 1)
+            texture[px[:, 1], px[:, 0]] = rgb
     uv = np.stack([t0, t1, t2], 1).reshape(-1, 2) / size
     uv[:, 1] = 1.0 - uv[:, 1]  # image rows grow downwards, texture v upwards
     corners = v[f].reshape(-1, 3)
