@@ -11,6 +11,7 @@ import numpy as np
 import open3d as o3d
 
 from auvpost.photogrammetry.config import ReconstructConfig
+from auvpost.photogrammetry.errors import ReconstructionError
 from auvpost.photogrammetry.images import ImageSet
 from auvpost.photogrammetry.sfm import SparseModel, calibration_of_camera
 from auvpost.photogrammetry.visibility import seen_within
@@ -359,6 +360,8 @@ def fuse(images: ImageSet, sparse: SparseModel, config: ReconstructConfig, world
                 integrate(d, image, pose @ rect_from_view)
     maps_per_frame = 2 if rig and config.right_depth else 1
     threshold = config.tsdf_weight_threshold * maps_per_frame / 2
+    if vbg.hashmap().size() == 0:
+        raise ReconstructionError("no depth map could be fused", hint="check the images' overlap and calibration")
     mesh = canonical_order(vbg.extract_triangle_mesh(weight_threshold=threshold).to_legacy())
     seen = seen_within(np.asarray(mesh.vertices), mesh, cameras, cal, config.max_depth,
                        occlusion_tolerance=config.crop_occlusion_tolerance)

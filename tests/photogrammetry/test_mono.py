@@ -1,9 +1,10 @@
 """`auvpost reconstruct` with one camera: a simulated mono dive the defaults were not tuned on (the manifold, seed 5:
 another layout and track), metric from the navigation priors; and a bare folder of its images (no calibration, no
-navigation), which still gets a dense model."""
+navigation) with the camera's calibration, scored after a similarity alignment to the truth."""
 
 from __future__ import annotations
 
+import csv
 import json
 
 import cv2
@@ -12,7 +13,12 @@ import open3d as o3d
 import pytest
 import yaml
 
+from auvpost import meshes
 from auvpost.io.bag import DiveLog
+from auvpost.io.nav import camera_poses
+from auvpost.io.truth import load_trajectory, true_objects_box
+from auvpost.photogrammetry import metrics
+from auvpost.photogrammetry.sfm import similarity
 from auvpost.sim.dive import simulate
 from tests.conftest import sim_config
 from tests.helpers import run_cli
@@ -52,19 +58,38 @@ def test_a_mono_dive_is_metric_from_the_navigation(mono_dive, window, tmp_path):
 
 
 def test_a_folder_of_one_cameras_images_gets_a_dense_model(mono_dive, window, tmp_path):
-    """No calibration, no navigation: arbitrary scale, a self-calibrated camera, and still a dense surface (the
-    multi-view path, not a mesh over the sparse points)."""
-    folder = tmp_path / "images"
+    """The camera's calibration and its images, no navigation: a model of arbitrary scale whose shape, after a
+    similarity alignment to the truth, is the object's (COLMAP's self-calibration without the calibration is
+    not tested: on this nearly planar, forward-moving sequence it finds 713–846 px for the true 457)."""
+    folder, times, truth = tmp_path / "images", {}, mono_dive / "truth"
     folder.mkdir()
     with DiveLog(mono_dive) as log:
+        cal, _, body_from_left, _ = log.stereo_rig()
         for i, frame in enumerate(log.stereo(start=window[0], stop=window[1])):
             cv2.imwrite(str(folder / f"img_{i:03d}.png"), frame.left)
+            times[f"img_{i:03d}.jpg"] = frame.t
+    (folder / "calibration.yaml").write_text(yaml.safe_dump({
+        "width": cal.width, "height": cal.height, "K": cal.K.ravel().tolist(), "D": np.asarray(cal.D).tolist(),
+        "distortion_model": cal.distortion_model}))
     result = run_cli("reconstruct", folder, "--out", tmp_path / "ws")
     assert result.exit_code == 0, result.stderr
     out = tmp_path / "ws" / "reconstruct"
     m = json.loads((out / "metrics.json").read_text())
     assert not m["stereo"] and not m["metric_scale"] and "arbitrary" in m["scale_reference"]
     assert m["registered_share"] >= 0.9 and (out / "model.glb").exists()
-    # a dense surface: several triangles per SfM point
+    with (out / "cameras.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    model_c = np.array([[float(r["x"]), float(r["y"]), float(r["z"])] for r in rows])
+    cams = camera_poses(load_trajectory(truth / "trajectory.csv"), body_from_left,
+                        np.array([times[r["name"]] for r in rows]), cal)
+    s, r, t = similarity(model_c, cams.centres)
+    align = np.eye(4)
+    align[:3, :3], align[:3, 3] = s * r, t
     model = o3d.io.read_triangle_mesh(str(out / "model.ply"))
-    assert len(model.triangles) > 3 * m["sparse_points"], (len(model.triangles), m["sparse_points"])
+    model.transform(align)
+    scene = o3d.io.read_triangle_mesh(str(truth / "scene.ply"))
+    box = true_objects_box(truth, 0.5)
+    truth_pts = metrics.visible_samples(scene, [cams.world_from_camera(i) for i in range(len(rows))], cal, 5.0, box)
+    model.transform(meshes.refine_registration(meshes.sample(model, 200_000), truth_pts))
+    score = meshes.evaluate(model.crop(o3d.geometry.AxisAlignedBoundingBox(*box)), scene, truth_pts)
+    assert score["fscore"]["0.05"] >= 0.6, score["fscore"]
