@@ -291,8 +291,10 @@ class DiveLog:
 
     # ---- decoded streams -------------------------------------------------------------------------------------
 
-    def navigation(self, *, start: float | None = None, stop: float | None = None) -> Iterator[NavSample]:
-        topic = self.topic_for(Role.NAVIGATION)
+    def navigation(self, *, start: float | None = None, stop: float | None = None,
+                   topic: str | None = None) -> Iterator[NavSample]:
+        """The navigation topic's samples (or another navigation topic's: `topic`)."""
+        topic = topic or self.topic_for(Role.NAVIGATION)
         spec = self.declared.get(topic)
         for _, msgtype, ts, msg in self.messages([topic], start=start, stop=stop):
             with malformed(topic, ts):
@@ -309,11 +311,7 @@ class DiveLog:
         topics = [t for t in self.topics_with(Role.NAVIGATION_AUX) if _DEAD_RECKONING.search(t)]
         if not topics:
             return None
-        samples = []
-        for _, msgtype, ts, msg in self.messages(topics[:1]):
-            with malformed(topics[0], ts):
-                samples.append(decode.navigation(msg, msgtype))
-        return NavTrack.from_samples(iter(samples), max_gap=self.options.max_nav_gap)
+        return NavTrack.from_samples(self.navigation(topic=topics[0]), max_gap=self.options.max_nav_gap)
 
     def sonar(self, *, start: float | None = None, stop: float | None = None) -> Iterator[SonarPing]:
         topic = self.options.topics.sonar or self.topic_for(Role.SONAR)

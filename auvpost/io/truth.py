@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from auvpost.geometry import transform_matrix
 from auvpost.io.errors import IngestError
 from auvpost.io.nav import NavTrack
 
@@ -55,6 +56,12 @@ def load_true_objects(path: Path) -> list[dict]:
     except (ValueError, KeyError, TypeError) as err:
         raise IngestError(f"true objects {path} are malformed: {err}", hint=_HINT) from None
     return objects
+
+
+def true_object_poses(path: Path) -> dict[str, np.ndarray]:
+    """Object id → 4 × 4 world ← object of truth/objects.json."""
+    return {o["id"]: transform_matrix(np.asarray(o["position"], float), np.asarray(o["orientation"], float))
+            for o in load_true_objects(path)}
 
 
 def true_objects_box(truth: Path, margin: float) -> tuple[np.ndarray, np.ndarray] | None:

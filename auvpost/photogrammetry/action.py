@@ -11,7 +11,7 @@ import numpy as np
 import open3d as o3d
 
 from auvpost.config import Config, as_dict
-from auvpost.geometry import matrix_to_quat, transform_matrix
+from auvpost.geometry import matrix_to_quat
 from auvpost.io.bag import DiveLog, find_log
 from auvpost.io.dive import DiveInput
 from auvpost.io.errors import IngestError
@@ -27,7 +27,7 @@ from auvpost.photogrammetry.placement import Placement, place_in_object_frame
 from auvpost.photogrammetry.sfm import calibration_of_camera, run_sfm, similarity
 from auvpost.photogrammetry.texture import bake, export
 from auvpost.io.nav import camera_poses
-from auvpost.io.truth import load_trajectory, load_true_objects, true_objects_box
+from auvpost.io.truth import load_trajectory, true_object_poses, true_objects_box
 
 STEP = "reconstruct"
 EVAL_MARGIN = 0.5  # m around the true objects' boxes: the region the accuracy is measured in
@@ -119,7 +119,8 @@ def run(source: Path, ws: Workspace, config: Config, *, objects: Path | None = N
             stats.update({"frame": f"object {placement.object_id}", "placement_frames": placement.frames,
                           "placement_residual_m": round(placement.residual_rms_m, 4)})
             # scored in the world through the object's true pose: what is off is the delivered model's placement
-            to_world = _true_world_from_object(truth, placement.object_id) if truth is not None else None
+            poses = true_object_poses(Path(truth) / "objects.json") if truth and (Path(truth) / "objects.json").exists() else {}
+            to_world = poses.get(placement.object_id)
             if to_world is None:
                 stats.update(_scale_and_accuracy(images, sparse, mesh, None, box, rc.max_depth))
             else:
@@ -150,14 +151,6 @@ def _box_in(transform: np.ndarray, box) -> tuple[np.ndarray, np.ndarray]:
                         for z in (box[0][2], box[1][2])])
     moved = corners @ transform[:3, :3].T + transform[:3, 3]
     return moved.min(0), moved.max(0)
-
-
-def _true_world_from_object(truth: Path, object_id: str) -> np.ndarray | None:
-    path = Path(truth) / "objects.json"
-    for o in load_true_objects(path) if path.exists() else []:
-        if o["id"] == object_id:
-            return transform_matrix(np.asarray(o["position"], float), np.asarray(o["orientation"], float))
-    return None
 
 
 def _write_cameras(path: Path, images: ImageSet, sparse) -> None:

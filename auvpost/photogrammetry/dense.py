@@ -336,9 +336,8 @@ def fuse(images: ImageSet, sparse: SparseModel, config: ReconstructConfig, world
                 (depth, _, _), *others = pair.views(*images_i)
                 estimates.append((depth, rect.baseline))
                 nearest = max(focal * rect.baseline / pair.disparities,
-                              NEAR_MARGIN * float(np.percentile(depth[depth > 0], 1))) if (depth > 0).any() else None
-                if (depth > 0).sum() < MIN_DEPTH_PIXELS:
-                    nearest = None
+                              NEAR_MARGIN * float(np.percentile(depth[depth > 0], 1))) \
+                    if (depth > 0).sum() >= MIN_DEPTH_PIXELS else None
             else:
                 nearest = NEAR_MARGIN * float(np.percentile(depths[i], 1)) if len(depths[i]) else None
             if nearest is not None:

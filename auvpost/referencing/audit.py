@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from auvpost.geometry import apply_transform, transform_matrix
-from auvpost.io.truth import load_trajectory, load_true_objects
+from auvpost.io.truth import load_trajectory, true_object_poses
 from auvpost.referencing.config import ReferenceConfig
 from auvpost.referencing.frame import FrameResult, in_view
 from auvpost.referencing.sets import CpSet
@@ -31,8 +31,7 @@ class Truth:
     def load(cls, folder: Path) -> Truth:
         import open3d as o3d
 
-        objs = load_true_objects(folder / "objects.json")
-        poses = {o["id"]: transform_matrix(np.array(o["position"]), np.array(o["orientation"])) for o in objs}
+        poses = true_object_poses(folder / "objects.json")
         scene = None
         if (folder / "scene.ply").exists():
             scene = o3d.t.geometry.RaycastingScene()
