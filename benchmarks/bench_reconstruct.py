@@ -5,8 +5,9 @@
 The fair peer (what COLMAP's documentation recommends for video-like sequences from a calibrated rig): SIFT at
 COLMAP's defaults, the calibrated intrinsics fixed (the CameraInfo as its COLMAP model), the stereo pair as a rig
 (`rig_configurator`: the calibrated right ← left transform, not refined), sequential matching with the same overlap
-as auvpost, incremental mapping. auvpost runs `reconstruct`'s SfM with the defaults (or --config's): the same, plus
-the navigation's position priors and spatial matching. The images are the sample dive's stereo pairs, grey-world +
+as auvpost's incremental fallback, incremental mapping. auvpost runs `reconstruct`'s SfM with the defaults (or
+--config's): the same SIFT and rig, then its navigation mapper (each frame's pair matched and triangulated at the
+navigation pose, the frames whose views overlap matched, every track triangulated, bundle adjusted; docs/reconstruct.md). The images are the sample dive's stereo pairs, grey-world +
 CLAHE corrected (as auvpost uses them), written once. Runs interleave (auvpost, peer, auvpost, ...); medians.
 Prints both sides' stage times, registration and left-camera RMSE against the truth (after a similarity alignment
 for both), then the last line sfm_time_ratio_vs_fair_pycolmap=X (goal ≤ 0.5 at equal or better registration).

@@ -11,6 +11,7 @@ from auvpost.errors import check_options
 class Mapper(StrEnum):
     """How SfM poses the images."""
 
+    NAVIGATION = "navigation"
     INCREMENTAL = "incremental"
     GLOBAL = "global"
 
@@ -39,8 +40,12 @@ class ReconstructConfig:
     sift_max_features: int = 8192  # SIFT features kept per image (the strongest)
     sift_first_octave: int = -1  # SIFT's first octave: -1 upsamples each image 2× first (COLMAP's default, the most
     # small features), 0 works at the image's own size (about 3× faster extraction)
-    mapper: Mapper = Mapper.INCREMENTAL  # incremental (COLMAP) or global (GLOMAP: rotation averaging, then
-    # global positioning; one bundle adjustment instead of one per added image)
+    mapper: Mapper = Mapper.NAVIGATION  # navigation: a calibrated rig logged with its navigation poses starts from
+    # them (the frames that see the same surfaces matched, points triangulated, then a bundle adjustment; anything
+    # else maps incrementally); incremental (COLMAP) or global (GLOMAP: rotation averaging, then global positioning)
+    view_overlap: float = 0.3  # navigation: two frames are matched when this share of the points one frame's rig
+    # triangulates falls in the other's image (at their navigation poses)
+    view_neighbors: int = 10  # navigation: the frames of most overlap matched with each frame (at most)
     sequential_overlap: int = 10  # images matched with each of the next ones in time
     spatial_neighbors: int = 20  # images matched by navigation proximity (0: no spatial matching)
     spatial_max_distance: float = 6.0  # m between camera priors for spatial matching
@@ -85,14 +90,14 @@ class ReconstructConfig:
     crop_to_object: bool = True  # with `object`, keep the mesh within the object's box (+ region_margin)
 
     def __post_init__(self) -> None:
-        check_options(self, positive=("region_margin", "clahe_clip", "sift_max_features", "sequential_overlap", "spatial_max_distance",
+        check_options(self, positive=("region_margin", "clahe_clip", "sift_max_features", "sequential_overlap", "spatial_max_distance", "view_neighbors",
                                        "prior_sigma", "max_depth", "voxel", "tsdf_truncation", "tsdf_weight_threshold",
                                        "min_depth", "sgbm_block", "motion_gate", "sgbm_sigma_disparity",
                                        "target_triangles", "texture_size"),
                       non_negative=("start", "stop", "blur_ratio", "empty_std", "spatial_neighbors", "depth_margin",
                                     "crop_occlusion_tolerance", "sgbm_p1", "sgbm_p2", "sgbm_uniqueness", "sgbm_uniqueness_checked",
                                     "dense_neighbors", "dense_min_angle", "dense_max_angle", "motion_max_angle",
-                                    "motion_max_extent"))
+                                    "motion_max_extent"), probability=("view_overlap",))
 
     @property
     def fusion_range(self) -> float:

@@ -4,6 +4,10 @@ Open3D TSDF (VoxelBlockGrid) → marching cubes. Memory follows the TSDF volume,
 
 from __future__ import annotations
 
+import os
+import threading
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 
 import cv2
@@ -188,8 +192,13 @@ class _Frames:
 
     def __init__(self, images: ImageSet, rect: Rectifier | None, undistort, *, keep: int) -> None:
         self.images, self.rect, self.undistort, self.keep, self.held = images, rect, undistort, keep, {}
+        self.lock = threading.Lock()
 
     def frame(self, name: str) -> tuple[np.ndarray, ...]:
+        with self.lock:
+            return self._frame(name)
+
+    def _frame(self, name: str) -> tuple[np.ndarray, ...]:
         if name not in self.held:
             left = cv2.imread(str(self.images.root / "left" / name))
             if self.rect is not None:
@@ -310,7 +319,6 @@ def fuse(images: ImageSet, sparse: SparseModel, config: ReconstructConfig, world
                                         attr_channels=((1), (1), (3)), voxel_size=config.voxel, block_resolution=16,
                                         block_count=50000, device=device)
     intrinsic = o3d.core.Tensor(K, o3d.core.float64)
-    frames = _Frames(images, rect, None if rig else undistortion_maps(cal), keep=2 * count + 1)
     trunc = config.tsdf_truncation
 
     def integrate(depth: np.ndarray, image: np.ndarray, world_from_view: np.ndarray) -> None:
@@ -326,37 +334,53 @@ def fuse(images: ImageSet, sparse: SparseModel, config: ReconstructConfig, world
         vbg.integrate(blocks, d_img, c_img, intrinsic, intrinsic, extrinsic, 1.0, config.fusion_range,
                       trunc_voxel_multiplier=trunc)
 
-    with progress("dense depth and fusion", total=len(names)) as advance:
-        for i, name in enumerate(names):
+    workers = os.cpu_count() or 1
+    frames = _Frames(images, rect, None if rig else undistortion_maps(cal), keep=2 * count + 1 + 3 * workers)
+
+    def views_of(i: int) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Frame i's depth maps to fuse: [(depth, image, world ← view camera)]."""
+        images_i = frames.frame(names[i])
+        pose = stations[i]
+        estimates, others = [], []
+        if rig:
+            (depth, _, _), *others = pair.views(*images_i)
+            estimates.append((depth, rect.baseline))
+            nearest = max(focal * rect.baseline / pair.disparities,
+                          NEAR_MARGIN * float(np.percentile(depth[depth > 0], 1))) \
+                if (depth > 0).sum() >= MIN_DEPTH_PIXELS else None
+        else:
+            nearest = NEAR_MARGIN * float(np.percentile(depths[i], 1)) if len(depths[i]) else None
+        if nearest is not None:
+            for j in neighbours[i]:
+                views = frames.frame(names[j])
+                sources = [(views[0], stations[j])]  # its left image pairs with this one (choose_neighbours)
+                if rig and motion.pairs_with(pose, stations[j] @ pair.left_from_right, median[i]):
+                    sources.append((views[1], stations[j] @ pair.left_from_right))
+                for image, world_from_view in sources:
+                    fine = motion.depth((images_i[0], pose), (image, world_from_view), nearest)
+                    if fine is not None:
+                        estimates.append((fine, float(np.linalg.norm(world_from_view[:3, 3] - pose[:3, 3]))))
+        if not estimates:
+            return []
+        depth = combine_depths(estimates, focal, config, min_agree=1 if rig else 2)
+        others = [(_agreeing_left_depth(d, depth, focal, rect.baseline, config), img, rect_from_view)
+                  for d, img, rect_from_view in others] if len(estimates) > 1 else others
+        return [(depth, images_i[0], pose)] + [(d, image, pose @ rect_from_view) for d, image, rect_from_view in others]
+
+    # the depth maps are computed on every core (OpenCV releases the GIL) and fused in frame order, as one thread
+    # would fuse them; at most two frames per worker are in flight
+    with progress("dense depth and fusion", total=len(names)) as advance, ThreadPoolExecutor(workers) as pool:
+        pending: deque = deque()
+        for i in range(len(names)):
+            pending.append(pool.submit(views_of, i))
+            if len(pending) > 2 * workers:
+                for view in pending.popleft().result():
+                    integrate(*view)
+                advance(1)
+        while pending:
+            for view in pending.popleft().result():
+                integrate(*view)
             advance(1)
-            images_i = frames.frame(name)
-            pose = stations[i]
-            estimates, others = [], []
-            if rig:
-                (depth, _, _), *others = pair.views(*images_i)
-                estimates.append((depth, rect.baseline))
-                nearest = max(focal * rect.baseline / pair.disparities,
-                              NEAR_MARGIN * float(np.percentile(depth[depth > 0], 1))) \
-                    if (depth > 0).sum() >= MIN_DEPTH_PIXELS else None
-            else:
-                nearest = NEAR_MARGIN * float(np.percentile(depths[i], 1)) if len(depths[i]) else None
-            if nearest is not None:
-                for j in neighbours[i]:
-                    views = frames.frame(names[j])
-                    for image, world_from_view in zip(views, (stations[j], stations[j] @ pair.left_from_right) if rig else (stations[j],)):
-                        if not motion.pairs_with(pose, world_from_view, median[i]):
-                            continue
-                        fine = motion.depth((images_i[0], pose), (image, world_from_view), nearest)
-                        if fine is not None:
-                            estimates.append((fine, float(np.linalg.norm(world_from_view[:3, 3] - pose[:3, 3]))))
-            if not estimates:
-                continue
-            depth = combine_depths(estimates, focal, config, min_agree=1 if rig else 2)
-            others = [(_agreeing_left_depth(d, depth, focal, rect.baseline, config), img, rect_from_view)
-                      for d, img, rect_from_view in others] if len(estimates) > 1 else others
-            integrate(depth, images_i[0], pose)
-            for d, image, rect_from_view in others:
-                integrate(d, image, pose @ rect_from_view)
     maps_per_frame = 2 if rig and config.right_depth else 1
     threshold = config.tsdf_weight_threshold * maps_per_frame / 2
     if vbg.hashmap().size() == 0:

@@ -167,6 +167,11 @@ def _run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_pri
                 database.write_pose_prior(pycolmap.PosePrior(corr_data_id=im.data_id, position=np.asarray(c, float),
                                                              position_covariance=cov,
                                                              coordinate_system=pycolmap.PosePriorCoordinateSystem.CARTESIAN))
+    if config.mapper == Mapper.NAVIGATION and use_priors and images.stereo and images.right_from_left is not None \
+            and images.world_from_left is not None:
+        rec = _map_from_navigation(images, db, work, seconds, config, advance)
+        _place_rigidly(rec, images)
+        return _sparse_model(rec, len(names), seconds, metric=True)
     t0 = time.perf_counter()
     seq = pycolmap.SequentialPairingOptions()
     seq.overlap = config.sequential_overlap
@@ -177,12 +182,7 @@ def _run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_pri
         pycolmap.match_spatial(db, pairing_options=spatial)
     seconds["match"] = time.perf_counter() - t0
     advance(1)
-    opts = pycolmap.IncrementalPipelineOptions()
-    opts.num_threads = -1
-    opts.random_seed = 0
-    opts.ba_refine_sensor_from_rig = False
-    if known:
-        opts.ba_refine_focal_length = opts.ba_refine_principal_point = opts.ba_refine_extra_params = False
+    opts = _mapping_options(fixed_intrinsics=known)
     if priors is not None:
         opts.use_prior_position = True
     t0 = time.perf_counter()
@@ -205,13 +205,151 @@ def _run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_pri
     metric = images.right_from_left is not None or priors is not None
     if not metric:
         _normalise_scale(rec)
+    return _sparse_model(rec, len(names), seconds, metric=metric)
+
+
+def _sparse_model(rec: pycolmap.Reconstruction, images: int, seconds: dict[str, float], *, metric: bool) -> SparseModel:
     poses = {}
     for im in rec.images.values():
         if im.has_pose and im.name.startswith("left/"):
             m = np.eye(4)
             m[:3, :4] = _cam_from_world(im).matrix()
             poses[im.name[5:]] = np.linalg.inv(m)
-    return SparseModel(rec, poses, rec.num_reg_images(), len(names), seconds, metric=metric)
+    return SparseModel(rec, poses, rec.num_reg_images(), images, seconds, metric=metric)
+
+
+def _mapping_options(*, fixed_intrinsics: bool) -> pycolmap.IncrementalPipelineOptions:
+    opts = pycolmap.IncrementalPipelineOptions()
+    opts.num_threads = -1
+    opts.random_seed = 0
+    opts.ba_refine_sensor_from_rig = False
+    if fixed_intrinsics:
+        opts.ba_refine_focal_length = opts.ba_refine_principal_point = opts.ba_refine_extra_params = False
+    return opts
+
+
+# the navigation's poses are off by centimetres from frame to frame (a pixel or two at the stand-off, more after a
+# USBL fix): the first triangulation accepts tracks at twice COLMAP's 2° / 4 px; the bundle adjustment (Cauchy
+# loss, its scale 1 px) then moves the frames, and the points are triangulated again at COLMAP's defaults
+_LOOSE_ANGLE, _LOOSE_REPROJECTION = 4.0, 8.0
+_BA_ITERATIONS = 10  # the Cauchy adjustment from poses this close converges in fewer (the sample: 4-7)
+
+
+def _map_from_navigation(images: ImageSet, db: Path, work: Path, seconds: dict[str, float],
+                         config: ReconstructConfig, advance) -> pycolmap.Reconstruction:
+    """SfM for a calibrated rig with navigation poses: match each frame's stereo pair and triangulate it at the
+    navigation pose; match the frames where one's points fall in the other's image; triangulate every track; bundle
+    adjust (rig fixed, intrinsics fixed) and triangulate again. A frame left with fewer observations than COLMAP
+    registers an image with is dropped."""
+    t0 = time.perf_counter()
+    _match_pairs(db, [(f"left/{n}", f"right/{n}") for n in images.names], work / "pairs_rig.txt")
+    rig_only = _triangulate(_posed_reconstruction(db, images), db, images, work / "sparse_rig", loose=True)
+    pairs = _overlapping_frames(rig_only, images, config)
+    _match_pairs(db, [(f"left/{images.names[a]}", f"left/{images.names[b]}") for a, b in pairs], work / "pairs_frames.txt")
+    seconds["match"] = time.perf_counter() - t0
+    advance(1)
+    t0 = time.perf_counter()
+    rec = _triangulate(_posed_reconstruction(db, images), db, images, work / "sparse_loose", loose=True)
+    _bundle_adjust(rec)
+    rec = _triangulate(rec, db, images, work / "sparse", loose=False)
+    _bundle_adjust(rec)
+    minimum = _mapping_options(fixed_intrinsics=True).mapper.abs_pose_min_num_inliers
+    for frame_id, frame in list(rec.frames.items()):
+        if frame.has_pose and sum(rec.image(d.id).num_points3D for d in frame.data_ids) < minimum:
+            rec.deregister_frame(frame_id)
+    seconds["map"] = time.perf_counter() - t0
+    advance(1)
+    if rec.num_reg_images() == 0:
+        raise ReconstructionError("SfM registered no images", hint="check the overlap of the images and their texture")
+    return rec
+
+
+def _match_pairs(db: Path, pairs: list[tuple[str, str]], path: Path) -> None:
+    path.write_text("".join(f"{a} {b}\n" for a, b in pairs))
+    pairing = pycolmap.ImportedPairingOptions()
+    pairing.match_list_path = path
+    pycolmap.match_image_pairs(db, pairing_options=pairing)
+
+
+def _posed_reconstruction(db: Path, images: ImageSet) -> pycolmap.Reconstruction:
+    """The database's rigs, cameras, frames and images, every frame at its left camera's navigation pose."""
+    rec = pycolmap.Reconstruction()
+    index = {n: i for i, n in enumerate(images.names)}
+    with pycolmap.Database.open(db) as database:
+        for camera in database.read_all_cameras():
+            rec.add_camera(camera)
+        for rig in database.read_all_rigs():
+            rec.add_rig(rig)
+        by_id = {im.image_id: im for im in database.read_all_images()}
+        for frame in database.read_all_frames():
+            left = next(by_id[d.id].name for d in frame.data_ids if by_id[d.id].name.startswith("left/"))
+            cam_from_world = np.linalg.inv(images.world_from_left[index[left[5:]]])
+            frame.rig_from_world = pycolmap.Rigid3d(pycolmap.Rotation3d(cam_from_world[:3, :3]), cam_from_world[:3, 3])
+            rec.add_frame(frame)
+        for image in by_id.values():
+            rec.add_image(image)
+    for frame_id in rec.frames:
+        rec.register_frame(frame_id)
+    return rec
+
+
+def _triangulate(rec: pycolmap.Reconstruction, db: Path, images: ImageSet, out: Path, *, loose: bool) -> pycolmap.Reconstruction:
+    opts = _mapping_options(fixed_intrinsics=True)
+    if loose:
+        tri = opts.triangulation
+        tri.create_max_angle_error = tri.continue_max_angle_error = _LOOSE_ANGLE
+        tri.merge_max_reproj_error = tri.complete_max_reproj_error = _LOOSE_REPROJECTION
+        tri.ignore_two_view_tracks = False  # a stereo pair's own points
+        opts.mapper.filter_max_reproj_error = _LOOSE_REPROJECTION
+    out.mkdir(parents=True, exist_ok=True)
+    return pycolmap.triangulate_points(rec, db, images.root, out, options=opts)
+
+
+def _overlapping_frames(rec: pycolmap.Reconstruction, images: ImageSet, config: ReconstructConfig) -> list[tuple[int, int]]:
+    """Frame pairs (i < j) to match: for each frame the view_neighbors frames of most overlap, where overlap is the
+    smaller of the shares of each frame's rig points that fall in the other's image (navigation poses)."""
+    cal = images.left
+    points = [np.zeros((0, 3))] * len(images.names)
+    index = {f"left/{n}": i for i, n in enumerate(images.names)}
+    for im in rec.images.values():
+        if im.name in index:
+            points[index[im.name]] = np.array([rec.points3D[p.point3D_id].xyz for p in im.points2D
+                                               if p.has_point3D()]).reshape(-1, 3)
+    cams = np.linalg.inv(images.world_from_left)
+    n = len(images.names)
+    share = np.zeros((n, n))
+    for i in range(n):
+        if len(points[i]) == 0:
+            continue
+        xyz = np.einsum("nij,pj->npi", cams[:, :3, :3], points[i]) + cams[:, None, :3, 3]
+        z = xyz[..., 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = cal.K[0, 0] * xyz[..., 0] / z + cal.K[0, 2]
+            v = cal.K[1, 1] * xyz[..., 1] / z + cal.K[1, 2]
+        share[i] = np.mean((z > 0) & (u >= 0) & (u < cal.width) & (v >= 0) & (v < cal.height), axis=1)
+    share = np.minimum(share, share.T)
+    np.fill_diagonal(share, 0.0)
+    pairs = set()
+    for i in range(n):
+        for j in np.argsort(-share[i], kind="stable")[:config.view_neighbors]:
+            if share[i, j] >= config.view_overlap:
+                pairs.add((min(i, int(j)), max(i, int(j))))
+    return sorted(pairs)
+
+
+def _bundle_adjust(rec: pycolmap.Reconstruction) -> None:
+    """Poses and points refined, the rig and the intrinsics held (calibrated); the gauge fixed by two cameras."""
+    ba = pycolmap.BundleAdjustmentOptions()
+    ba.refine_focal_length = ba.refine_principal_point = ba.refine_extra_params = False
+    ba.refine_sensor_from_rig = False
+    ba.print_summary = False
+    ba.ceres.loss_function_type = pycolmap.LossFunctionType.CAUCHY
+    ba.ceres.solver_options.max_num_iterations = _BA_ITERATIONS
+    config = pycolmap.BundleAdjustmentConfig()
+    for image_id in rec.reg_image_ids():
+        config.add_image(image_id)
+    config.fix_gauge(pycolmap.BundleAdjustmentGauge.TWO_CAMS_FROM_WORLD)
+    pycolmap.create_default_bundle_adjuster(ba, config, rec).solve()
 
 
 def _cam_from_world(im: pycolmap.Image) -> pycolmap.Rigid3d:
