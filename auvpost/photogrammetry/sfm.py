@@ -191,13 +191,15 @@ def _run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_pri
         glob = pycolmap.GlobalPipelineOptions()
         glob.num_threads, glob.random_seed = -1, 0
         models = pycolmap.global_mapping(db, images.root, work / "sparse", glob)
-    else:
+    elif known or _has_focal_prior(db):
         models = pycolmap.incremental_mapping(db, images.root, work / "sparse", opts)
+    else:
+        models = _self_calibrated_mapping(db, images, work, opts)
     seconds["map"] = time.perf_counter() - t0
     advance(1)
     if not models:
         raise ReconstructionError("SfM registered no images", hint="check the overlap of the images and their texture")
-    rec = max(models.values(), key=lambda r: r.num_reg_images())
+    rec = _largest(models)
     if images.stereo and images.right_from_left is not None:
         _restore_rig_scale(rec, float(np.linalg.norm(images.right_from_left[:3, 3])))
     if relative:
@@ -206,6 +208,48 @@ def _run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_pri
     if not metric:
         _normalise_scale(rec)
     return _sparse_model(rec, len(names), seconds, metric=metric)
+
+
+# horizontal fields of view (deg) the self-calibration starts from, one mapping each: COLMAP starts at a focal length
+# of 1.2 × the image's larger side (45° across 640 px) and refines it into the nearest minimum, which on a nearly
+# planar, forward-moving sequence need not be the true one (730 px for the true 457 on a held-out mono dive, where
+# every start from 58° or wider found 457 px, at half the reprojection error)
+SELF_CALIBRATION_FOV_DEG = (40.0, 60.0, 80.0, 100.0)
+SELF_CALIBRATION_REGISTERED = 0.95  # a start must register this share of the best one's images to be chosen
+
+
+def _largest(models: dict) -> pycolmap.Reconstruction:
+    return max(models.values(), key=lambda r: r.num_reg_images())
+
+
+def _has_focal_prior(db: Path) -> bool:
+    """Whether a camera's focal length came from the images (EXIF) rather than COLMAP's guess."""
+    with pycolmap.Database.open(db) as database:
+        return any(c.has_prior_focal_length for c in database.read_all_cameras())
+
+
+def _self_calibrated_mapping(db: Path, images: ImageSet, work: Path, opts) -> dict:
+    """Images without a calibration or a focal prior: incremental mapping from each SELF_CALIBRATION_FOV_DEG start
+    (the intrinsics refined), keeping the models of lowest mean reprojection error among the starts that register
+    nearly the most images."""
+    runs = []
+    for fov in SELF_CALIBRATION_FOV_DEG:
+        with pycolmap.Database.open(db) as database:
+            for camera in database.read_all_cameras():
+                params = np.asarray(camera.params, float)
+                params[camera.focal_length_idxs()] = camera.width / 2.0 / np.tan(np.deg2rad(fov) / 2.0)
+                camera.params = params
+                database.update_camera(camera)
+        out = work / "sparse" / f"fov_{fov:.0f}"
+        out.mkdir(parents=True, exist_ok=True)
+        models = pycolmap.incremental_mapping(db, images.root, out, opts)
+        if models:
+            rec = _largest(models)
+            runs.append((rec.num_reg_images(), rec.compute_mean_reprojection_error(), models))
+    if not runs:
+        return {}
+    most = max(r[0] for r in runs)
+    return min((r for r in runs if r[0] >= SELF_CALIBRATION_REGISTERED * most), key=lambda r: r[1])[2]
 
 
 def _sparse_model(rec: pycolmap.Reconstruction, images: int, seconds: dict[str, float], *, metric: bool) -> SparseModel:

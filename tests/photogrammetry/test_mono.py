@@ -1,6 +1,6 @@
 """`auvpost reconstruct` with one camera: a simulated mono dive the defaults were not tuned on (the manifold, seed 5:
 another layout and track), metric from the navigation priors; and a bare folder of its images (no calibration, no
-navigation) with the camera's calibration, scored after a similarity alignment to the truth."""
+navigation), self-calibrated, scored after a similarity alignment to the truth."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import json
 import cv2
 import numpy as np
 import open3d as o3d
+import pycolmap
 import pytest
 import yaml
 
@@ -58,9 +59,9 @@ def test_a_mono_dive_is_metric_from_the_navigation(mono_dive, window, tmp_path):
 
 
 def test_a_folder_of_one_cameras_images_gets_a_dense_model(mono_dive, window, tmp_path):
-    """The camera's calibration and its images, no navigation: a model of arbitrary scale whose shape, after a
-    similarity alignment to the truth, is the object's (COLMAP's self-calibration without the calibration is
-    not tested: on this nearly planar, forward-moving sequence it finds 713–846 px for the true 457)."""
+    """The camera's images alone, no calibration, no navigation: a self-calibrated model of arbitrary scale whose
+    focal length is the camera's and whose shape, after a similarity alignment to the truth, is the object's
+    (COLMAP's own start, 1.2 × the image width, refines into 713–846 px for the true 457 on this sequence)."""
     folder, times, truth = tmp_path / "images", {}, mono_dive / "truth"
     folder.mkdir()
     with DiveLog(mono_dive) as log:
@@ -68,15 +69,14 @@ def test_a_folder_of_one_cameras_images_gets_a_dense_model(mono_dive, window, tm
         for i, frame in enumerate(log.stereo(start=window[0], stop=window[1])):
             cv2.imwrite(str(folder / f"img_{i:03d}.png"), frame.left)
             times[f"img_{i:03d}.jpg"] = frame.t
-    (folder / "calibration.yaml").write_text(yaml.safe_dump({
-        "width": cal.width, "height": cal.height, "K": cal.K.ravel().tolist(), "D": np.asarray(cal.D).tolist(),
-        "distortion_model": cal.distortion_model}))
     result = run_cli("reconstruct", folder, "--out", tmp_path / "ws")
     assert result.exit_code == 0, result.stderr
     out = tmp_path / "ws" / "reconstruct"
     m = json.loads((out / "metrics.json").read_text())
     assert not m["stereo"] and not m["metric_scale"] and "arbitrary" in m["scale_reference"]
     assert m["registered_share"] >= 0.9 and (out / "model.glb").exists()
+    (camera,) = pycolmap.Reconstruction(out / "sparse").cameras.values()
+    assert abs(camera.params[0] / cal.K[0, 0] - 1.0) < 0.02, (camera.params, cal.K[0, 0])
     with (out / "cameras.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     model_c = np.array([[float(r["x"]), float(r["y"]), float(r["z"])] for r in rows])
