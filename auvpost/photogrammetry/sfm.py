@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pycolmap
+from scipy.spatial import cKDTree
 
 from auvpost.io.records import CameraCalibration
 from auvpost.photogrammetry.config import Mapper, ReconstructConfig
@@ -124,13 +125,13 @@ def apply_rig(images: ImageSet, database: pycolmap.Database) -> None:
     pycolmap.apply_rig_config([rig], database)
 
 
-def run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_priors: bool = True) -> SparseModel:
+def run_sfm(images: ImageSet, work: Path, config: ReconstructConfig) -> SparseModel:
     """Extract, match and map; returns the largest model. COLMAP's log: work/colmap.log."""
     with colmap_log(work / "colmap.log"), progress("SfM: extract, match, map", total=3) as advance:
-        return _run_sfm(images, work, config, use_priors=use_priors, advance=advance)
+        return _run_sfm(images, work, config, advance=advance)
 
 
-def _run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_priors: bool, advance) -> SparseModel:
+def _run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, advance) -> SparseModel:
     db = work / "database.db"
     db.unlink(missing_ok=True)
     seconds: dict[str, float] = {}
@@ -150,11 +151,11 @@ def _run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_pri
                               reader_options=reader, extraction_options=extraction)
     seconds["extract"] = time.perf_counter() - t0
     advance(1)
-    priors = images.priors if use_priors else None
+    priors = images.priors
     # a single camera's scale comes from the priors: the dead reckoning's smooth relative motion gives it, not
     # the filtered navigation's USBL jumps (2 % on a 9 m window of a held-out dive against 0.6 %); the model is then
     # placed on the filtered navigation by a rigid fit
-    relative = use_priors and not images.stereo and images.relative_priors is not None
+    relative = not images.stereo and images.relative_priors is not None
     if relative:
         priors = images.relative_priors
     with pycolmap.Database.open(db) as database:
@@ -167,7 +168,7 @@ def _run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_pri
                 database.write_pose_prior(pycolmap.PosePrior(corr_data_id=im.data_id, position=np.asarray(c, float),
                                                              position_covariance=cov,
                                                              coordinate_system=pycolmap.PosePriorCoordinateSystem.CARTESIAN))
-    if config.mapper == Mapper.NAVIGATION and use_priors and images.stereo and images.right_from_left is not None \
+    if config.mapper == Mapper.NAVIGATION and images.stereo and images.right_from_left is not None \
             and images.world_from_left is not None:
         rec = _map_from_navigation(images, db, work, seconds, config, advance)
         _place_rigidly(rec, images)
@@ -216,6 +217,8 @@ def _run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, use_pri
 # every start from 58° or wider found 457 px, at half the reprojection error)
 SELF_CALIBRATION_FOV_DEG = (40.0, 60.0, 80.0, 100.0)
 SELF_CALIBRATION_REGISTERED = 0.95  # a start must register this share of the best one's images to be chosen
+SELF_CALIBRATION_IMAGES = 16  # the images each start maps (a few seconds each); the chosen cameras then start the
+# mapping of them all
 
 
 def _largest(models: dict) -> pycolmap.Reconstruction:
@@ -229,27 +232,41 @@ def _has_focal_prior(db: Path) -> bool:
 
 
 def _self_calibrated_mapping(db: Path, images: ImageSet, work: Path, opts) -> dict:
-    """Images without a calibration or a focal prior: incremental mapping from each SELF_CALIBRATION_FOV_DEG start
-    (the intrinsics refined), keeping the models of lowest mean reprojection error among the starts that register
-    nearly the most images."""
+    """Images without a calibration or a focal prior: incremental mapping of SELF_CALIBRATION_IMAGES consecutive
+    images from the middle of the set from each SELF_CALIBRATION_FOV_DEG start (the intrinsics refined); the
+    cameras of lowest mean reprojection error among the starts that register nearly the most images then start
+    the mapping of every image (their focal length; the rest refined again from zero distortion)."""
+    middle = max(0, (len(images.names) - SELF_CALIBRATION_IMAGES) // 2)
+    opts.image_names = [f"left/{n}" for n in images.names[middle:middle + SELF_CALIBRATION_IMAGES]]
     runs = []
     for fov in SELF_CALIBRATION_FOV_DEG:
-        with pycolmap.Database.open(db) as database:
-            for camera in database.read_all_cameras():
-                params = np.asarray(camera.params, float)
-                params[camera.focal_length_idxs()] = camera.width / 2.0 / np.tan(np.deg2rad(fov) / 2.0)
-                camera.params = params
-                database.update_camera(camera)
+        _set_cameras(db, lambda camera: camera.width / 2.0 / np.tan(np.deg2rad(fov) / 2.0))
         out = work / "sparse" / f"fov_{fov:.0f}"
         out.mkdir(parents=True, exist_ok=True)
         models = pycolmap.incremental_mapping(db, images.root, out, opts)
         if models:
             rec = _largest(models)
-            runs.append((rec.num_reg_images(), rec.compute_mean_reprojection_error(), models))
+            runs.append((rec.num_reg_images(), rec.compute_mean_reprojection_error(), rec))
+    opts.image_names = []
     if not runs:
         return {}
     most = max(r[0] for r in runs)
-    return min((r for r in runs if r[0] >= SELF_CALIBRATION_REGISTERED * most), key=lambda r: r[1])[2]
+    best = min((r for r in runs if r[0] >= SELF_CALIBRATION_REGISTERED * most), key=lambda r: r[1])[2]
+    focal = {c.camera_id: float(np.mean(np.asarray(c.params)[c.focal_length_idxs()])) for c in best.cameras.values()}
+    _set_cameras(db, lambda camera: focal.get(camera.camera_id))
+    return pycolmap.incremental_mapping(db, images.root, work / "sparse", opts)
+
+
+def _set_cameras(db: Path, focal) -> None:
+    """Every camera of the database starts from focal(camera) px (None: as it is)."""
+    with pycolmap.Database.open(db) as database:
+        for camera in database.read_all_cameras():
+            if focal(camera) is None:
+                continue
+            params = np.asarray(camera.params, float)
+            params[camera.focal_length_idxs()] = focal(camera)
+            camera.params = params
+            database.update_camera(camera)
 
 
 def _sparse_model(rec: pycolmap.Reconstruction, images: int, seconds: dict[str, float], *, metric: bool) -> SparseModel:
@@ -351,34 +368,41 @@ def _triangulate(rec: pycolmap.Reconstruction, db: Path, images: ImageSet, out: 
 
 def _overlapping_frames(rec: pycolmap.Reconstruction, images: ImageSet, config: ReconstructConfig) -> list[tuple[int, int]]:
     """Frame pairs (i < j) to match: for each frame the view_neighbors frames of most overlap, where overlap is the
-    smaller of the shares of each frame's rig points that fall in the other's image (navigation poses)."""
+    smaller of the shares of each frame's rig points that fall in the other's image (navigation poses). Only frames
+    whose rig points' spheres about their centres intersect are tried, so a long dive costs no n² projections."""
     cal = images.left
-    points = [np.zeros((0, 3))] * len(images.names)
-    index = {f"left/{n}": i for i, n in enumerate(images.names)}
+    n = len(images.names)
+    points = [np.zeros((0, 3))] * n
+    index = {f"left/{name}": i for i, name in enumerate(images.names)}
     for im in rec.images.values():
         if im.name in index:
             points[index[im.name]] = np.array([rec.points3D[p.point3D_id].xyz for p in im.points2D
                                                if p.has_point3D()]).reshape(-1, 3)
     cams = np.linalg.inv(images.world_from_left)
-    n = len(images.names)
-    share = np.zeros((n, n))
+    centres = images.world_from_left[:, :3, 3]
+    reach = np.array([np.linalg.norm(p - c, axis=1).max() if len(p) else 0.0 for p, c in zip(points, centres)])
+    tree = cKDTree(centres)
+    share = {}
     for i in range(n):
         if len(points[i]) == 0:
             continue
-        xyz = np.einsum("nij,pj->npi", cams[:, :3, :3], points[i]) + cams[:, None, :3, 3]
+        near = [j for j in tree.query_ball_point(centres[i], reach[i] + reach.max())
+                if j != i and np.linalg.norm(centres[j] - centres[i]) <= reach[i] + reach[j]]
+        if not near:
+            continue
+        xyz = np.einsum("nij,pj->npi", cams[near, :3, :3], points[i]) + cams[near, None, :3, 3]
         z = xyz[..., 2]
         with np.errstate(divide="ignore", invalid="ignore"):
             u = cal.K[0, 0] * xyz[..., 0] / z + cal.K[0, 2]
             v = cal.K[1, 1] * xyz[..., 1] / z + cal.K[1, 2]
-        share[i] = np.mean((z > 0) & (u >= 0) & (u < cal.width) & (v >= 0) & (v < cal.height), axis=1)
-    share = np.minimum(share, share.T)
-    np.fill_diagonal(share, 0.0)
-    pairs = set()
-    for i in range(n):
-        for j in np.argsort(-share[i], kind="stable")[:config.view_neighbors]:
-            if share[i, j] >= config.view_overlap:
-                pairs.add((min(i, int(j)), max(i, int(j))))
-    return sorted(pairs)
+        inside = np.mean((z > 0) & (u >= 0) & (u < cal.width) & (v >= 0) & (v < cal.height), axis=1)
+        share.update({(i, j): float(f) for j, f in zip(near, inside)})
+    ranked: dict[int, list[tuple[float, int]]] = {}
+    for (i, j), f in share.items():
+        mutual = min(f, share.get((j, i), 0.0))
+        if mutual >= config.view_overlap:
+            ranked.setdefault(i, []).append((-mutual, j))
+    return sorted({(min(i, j), max(i, j)) for i, best in ranked.items() for _, j in sorted(best)[:config.view_neighbors]})
 
 
 def _bundle_adjust(rec: pycolmap.Reconstruction) -> None:
