@@ -211,9 +211,9 @@ def _run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, advance
     return _sparse_model(rec, len(names), seconds, metric=metric)
 
 
-# horizontal fields of view (deg) the self-calibration starts from, one mapping each: COLMAP starts at a focal length
-# of 1.2 × the image's larger side (45° across 640 px) and refines it into the nearest minimum, which on a nearly
-# planar, forward-moving sequence need not be the true one (730 px for the true 457 on a held-out mono dive, where
+# horizontal fields of view (deg) the self-calibration starts from, one short mapping each: COLMAP starts at a focal
+# length of 1.2 × the image's larger side (45° across 640 px) and refines it into the nearest minimum, which on a
+# nearly planar, forward-moving sequence need not be the true one (730 px for the true 457 on a held-out mono dive, where
 # every start from 58° or wider found 457 px, at half the reprojection error)
 SELF_CALIBRATION_FOV_DEG = (40.0, 60.0, 80.0, 100.0)
 SELF_CALIBRATION_REGISTERED = 0.95  # a start must register this share of the best one's images to be chosen
