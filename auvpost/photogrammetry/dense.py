@@ -17,7 +17,7 @@ import open3d as o3d
 from auvpost.photogrammetry.config import ReconstructConfig
 from auvpost.photogrammetry.errors import ReconstructionError
 from auvpost.photogrammetry.images import ImageSet
-from auvpost.photogrammetry.sfm import SparseModel, calibration_of_camera
+from auvpost.photogrammetry.sfm import SparseModel, calibration_of_camera, observed_xyz
 from auvpost.photogrammetry.visibility import seen_within
 from auvpost.progress import progress
 from auvpost.vision.stereo import Rectifier
@@ -224,10 +224,7 @@ def view_depths(sparse: SparseModel, names: list[str], cameras: list[np.ndarray]
     by_name = {im.name: im for im in rec.images.values()}
     out = []
     for name, camera in zip(names, cameras):
-        im = by_name[f"left/{name}"]
-        ids = [p.point3D_id for p in im.points2D if p.has_point3D()]
-        xyz = np.array([rec.points3D[i].xyz for i in ids]).reshape(-1, 3)
-        out.append((xyz - camera[:3, 3]) @ camera[:3, 2])
+        out.append((observed_xyz(rec, by_name[f"left/{name}"]) - camera[:3, 3]) @ camera[:3, 2])
     return out
 
 

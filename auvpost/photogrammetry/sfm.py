@@ -376,8 +376,7 @@ def _overlapping_frames(rec: pycolmap.Reconstruction, images: ImageSet, config: 
     index = {f"left/{name}": i for i, name in enumerate(images.names)}
     for im in rec.images.values():
         if im.name in index:
-            points[index[im.name]] = np.array([rec.points3D[p.point3D_id].xyz for p in im.points2D
-                                               if p.has_point3D()]).reshape(-1, 3)
+            points[index[im.name]] = observed_xyz(rec, im)
     cams = np.linalg.inv(images.world_from_left)
     centres = images.world_from_left[:, :3, 3]
     reach = np.array([np.linalg.norm(p - c, axis=1).max() if len(p) else 0.0 for p, c in zip(points, centres)])
@@ -425,6 +424,11 @@ def _cam_from_world(im: pycolmap.Image) -> pycolmap.Rigid3d:
     return im.cam_from_world() if callable(im.cam_from_world) else im.cam_from_world
 
 
+def observed_xyz(rec: pycolmap.Reconstruction, image: pycolmap.Image) -> np.ndarray:
+    """(N, 3) world positions of the SfM points an image observes."""
+    return np.array([rec.points3D[p.point3D_id].xyz for p in image.points2D if p.has_point3D()]).reshape(-1, 3)
+
+
 def centres(rec: pycolmap.Reconstruction) -> dict[str, np.ndarray]:
     """Image name → camera centre (world), for the registered images."""
     return {im.name: _cam_from_world(im).inverse().translation for im in rec.images.values() if im.has_pose}
@@ -451,8 +455,7 @@ def _normalise_scale(rec: pycolmap.Reconstruction) -> None:
     for im in rec.images.values():
         if im.has_pose:
             pose = _cam_from_world(im).matrix()
-            xyz = np.array([rec.points3D[p.point3D_id].xyz for p in im.points2D if p.has_point3D()]).reshape(-1, 3)
-            depths.append(xyz @ pose[2, :3] + pose[2, 3])
+            depths.append(observed_xyz(rec, im) @ pose[2, :3] + pose[2, 3])
     median = float(np.median(np.concatenate(depths))) if depths else 0.0
     if median > 0:
         rec.transform(pycolmap.Sim3d(NOMINAL_STAND_OFF / median, pycolmap.Rotation3d(np.eye(3)), np.zeros(3)))
