@@ -117,12 +117,22 @@ def _reference_dive(log: DiveLog, sets: list[CpSet], rc: ReferenceConfig, truth:
                 added += 1
         if not added:
             break
+    reject_inconsistent(results, rc)  # the frames referenced by tracking, against all their neighbours
     rows = [frame_row(results[t], truth, sets, rect, rect_from_body, left, rc) for t in sorted(results)]
-    tally = {"in_view": {s.key: {int(i): 0 for i in s.ids} for s in sets},
-             "identified": {s.key: {int(i): 0 for i in s.ids} for s in sets}, "outside_navigation": outside}
+    return rows, _tally(results, sets, outside)
+
+
+def _tally(results: dict[float, FrameResult], sets: list[CpSet], outside: int) -> dict:
+    """Per set and CP: the frames that had it in view, and those that identified it (a union's point counts for
+    every set that names it)."""
+    own = [s for s in sets if not s.is_union]
+    tally = {"in_view": {s.key: {n: 0 for (_, n), in s.members} for s in own},
+             "identified": {s.key: {n: 0 for (_, n), in s.members} for s in own}, "outside_navigation": outside}
+    by_key = {s.key: s for s in sets}
     for r in results.values():
-        for i in r.in_view:
-            tally["in_view"][r.set_key][i] += 1
-        for i in r.identified:
-            tally["identified"][r.set_key][i] += 1
-    return rows, tally
+        s = by_key.get(r.set_key)
+        for what, points in (("in_view", r.in_view), ("identified", r.identified)):
+            for i in points:
+                for sid, n in s.members[i]:
+                    tally[what][f"{s.object.id}/{sid}"][n] += 1
+    return tally

@@ -94,9 +94,10 @@ def frame_row(res: FrameResult, truth: Truth | None, sets: list[CpSet], rect: Re
          rect_from_body: np.ndarray, cal, rc: ReferenceConfig) -> dict:
     row: dict = {"t": round(res.t, 6), "cp_set": res.set_key, "prior": res.prior, "cps_in_view": res.cps_in_view,
                  "cloud_points": res.cloud_points, "identified": len(res.identified),
-                 "cps": " ".join(str(i) for i in sorted(res.identified)), "referenced": int(res.pose is not None),
+                 "referenced": int(res.pose is not None),
                  "ambiguous": int(res.ambiguous), "alternatives": "; ".join(res.alternatives), "reason": res.reason}
     s = next((x for x in sets if x.key == res.set_key), None)
+    row["cps"] = " ".join(s.label(i) for i in sorted(res.identified)) if s is not None else ""
     world_from_body_nav = res.world_from_rect @ rect_from_body
     nav = None
     if s is not None:
@@ -124,22 +125,22 @@ def frame_row(res: FrameResult, truth: Truth | None, sets: list[CpSet], rect: Re
                 if res.identified:
                     true_pts = apply_transform(rect_from_body @ np.linalg.inv(world_from_body) @ w_obj, s.points)
                     near = _nearest_other(s.points)
-                    index = {int(c): k for k, c in enumerate(s.ids)}
                     row["wrong_identifications"] = int(sum(
-                        np.linalg.norm(_pixel(rect, p) - _pixel(rect, true_pts[index[c]])) > WRONG_PIXELS
-                        or np.linalg.norm(p - true_pts[index[c]]) > 0.5 * near[index[c]]
-                        for c, p in res.identified.items()))
+                        np.linalg.norm(_pixel(rect, p) - _pixel(rect, true_pts[i])) > WRONG_PIXELS
+                        or np.linalg.norm(p - true_pts[i]) > 0.5 * near[i]
+                        for i, p in res.identified.items()))
     return {k: (round(float(v), 5) if isinstance(v, (float, np.floating)) else v) for k, v in row.items()}
 
 
 def _visible_cps(truth: Truth, world_from_body: np.ndarray, sets: list[CpSet], rect: Rectifier, rect_from_body: np.ndarray,
                  cal, rc: ReferenceConfig) -> int:
-    """The most CPs of one set truly in view of both cameras and unoccluded (for the referenced-share audit)."""
+    """The most CPs of one set truly in view of both cameras and unoccluded (for the referenced-share audit; a set,
+    not an object's union of sets, as the paper counts them)."""
     world_from_rect = world_from_body @ np.linalg.inv(rect_from_body)
     right_origin = apply_transform(world_from_rect, np.array([[rect.baseline, 0.0, 0.0]]))[0]
     best = 0
     for s in sets:
-        if s.object.id not in truth.world_from_object:
+        if s.is_union or s.object.id not in truth.world_from_object:
             continue
         world = apply_transform(truth.world_from_object[s.object.id], s.points)
         cam = apply_transform(np.linalg.inv(world_from_rect), world)

@@ -31,14 +31,24 @@ def in_view(cam_pts: np.ndarray, rect: Rectifier, width: int, height: int, cfg: 
 
 
 def _order_sets(sets: list[CpSet], counts: list[int], rect_from_world: np.ndarray, priors: dict[str, Prior]) -> list[int]:
-    """Sets in view, the one nearest to its target first (paper §3): a target's distance from the optical axis."""
+    """Sets in view, the one nearest to its target first (paper §3): a target's distance from the optical axis; an
+    object's union of sets after its single sets (it adds frames where no one set holds enough CPs)."""
     def axis_distance(s: CpSet) -> float:
         if len(s.targets) == 0:
             return np.inf
         p = apply_transform(rect_from_world @ priors[s.object.id].world_from_object, s.targets)
         lateral = np.hypot(p[:, 0], p[:, 1])
         return float(np.min(np.where(p[:, 2] > 0, lateral, np.inf)))
-    return sorted([k for k, c in enumerate(counts) if c >= 3], key=lambda k: (axis_distance(sets[k]), -counts[k]))
+    return sorted([k for k, c in enumerate(counts) if c >= 3],
+                  key=lambda k: (sets[k].is_union, axis_distance(sets[k]), -counts[k]))
+
+
+def _count_in_view(s: CpSet, view: np.ndarray) -> int:
+    """CPs of the model in view; a union counts only where two or more of its sets are in view (else it is the one
+    set again)."""
+    if s.is_union and len({m[0][0] for m, v in zip(s.members, view) if v}) < 2:
+        return 0
+    return int(view.sum())
 
 
 @dataclass
@@ -48,9 +58,9 @@ class FrameResult:
     set_key: str = ""
     prior: str = ""  # the prior it was referenced under
     cps_in_view: int = 0
-    in_view: tuple[int, ...] = ()  # CPs of set_key predicted in view
+    in_view: tuple[int, ...] = ()  # points of set_key's model predicted in view
     cloud_points: int = 0
-    identified: dict[int, np.ndarray] = field(default_factory=dict)  # CP number → its stereo point (rectified frame)
+    identified: dict[int, np.ndarray] = field(default_factory=dict)  # model point → its stereo point (rectified frame)
     ambiguous: bool = False
     alternatives: list[str] = field(default_factory=list)  # the other equally good assignments (CP numbers)
     reason: str = ""
@@ -68,12 +78,12 @@ def reference_frame(t: float, cloud_of, sets: list[CpSet], priors: dict[str, Pri
                     world_from_rect: np.ndarray, rect_from_body: np.ndarray, size: tuple[int, int], cfg: ReferenceConfig
                     ) -> FrameResult:
     """One stereo pair: the CP sets in view under their object's prior, the cloud, identification and pose, trying
-    the sets nearest to their target first."""
+    the sets nearest to their target first, an object's union of sets last."""
     rect_from_world = np.linalg.inv(world_from_rect)
     sets = [s for s in sets if s.object.id in priors]
     predicted = [apply_transform(rect_from_world @ priors[s.object.id].world_from_object, s.points) for s in sets]
     views = [in_view(p, rect, *size, cfg) for p in predicted]
-    order = _order_sets(sets, [int(v.sum()) for v in views], rect_from_world, priors)
+    order = _order_sets(sets, [_count_in_view(s, v) for s, v in zip(sets, views)], rect_from_world, priors)
     res = FrameResult(t, world_from_rect)
     if not order:
         res.reason = "no CP set in view"
@@ -83,7 +93,7 @@ def reference_frame(t: float, cloud_of, sets: list[CpSet], priors: dict[str, Pri
         s = sets[k]
         attempt = _identify_set(s, priors[s.object.id], predicted[k], world_from_rect, cloud, cfg)
         attempt.t, attempt.world_from_rect, attempt.cloud_points = t, world_from_rect, len(cloud.points)
-        attempt.cps_in_view, attempt.in_view = int(views[k].sum()), tuple(int(i) for i in s.ids[views[k]])
+        attempt.cps_in_view, attempt.in_view = int(views[k].sum()), tuple(int(i) for i in np.flatnonzero(views[k]))
         if not res.set_key or attempt.pose is not None:
             res = attempt
         if res.pose is not None:
@@ -178,7 +188,7 @@ def _identify_set(s: CpSet, prior: Prior, predicted: np.ndarray, world_from_rect
         if all(np.max(np.linalg.norm(fit.placed - d.placed, axis=1)) > cfg.same_pose_tolerance for d in distinct):
             distinct.append(fit)
     res.ambiguous = len(distinct) > 1
-    res.alternatives = [" ".join(str(int(s.ids[i])) for i in sorted(d.assignment.values())) for d in distinct[1:]]
+    res.alternatives = [" ".join(s.label(i) for i in sorted(d.assignment.values())) for d in distinct[1:]]
     inside = [d for d in distinct if d.gate_ratio <= 1.0]
     if not inside:
         res.reason = "the referenced pose is outside the prior's gate"
@@ -187,6 +197,6 @@ def _identify_set(s: CpSet, prior: Prior, predicted: np.ndarray, world_from_rect
         res.reason = "ambiguous: several assignments agree with the prior"
         return res
     a, pose = inside[0].assignment, inside[0].pose
-    res.identified = {int(s.ids[i]): pts[j] for j, i in a.items()}
+    res.identified = {int(i): pts[j] for j, i in a.items()}
     res.pose = pose
     return res

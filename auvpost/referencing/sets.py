@@ -1,4 +1,5 @@
-"""The CP sets of the object database as the frame loop uses them: points, numbers, targets, a-priori pose."""
+"""The CP sets of the object database as the frame loop uses them: points, labels, targets, a-priori pose; and
+per object with several sets, their union (one model of every CP of the object)."""
 
 from __future__ import annotations
 
@@ -9,28 +10,61 @@ import numpy as np
 from auvpost.geometry import transform_matrix
 from auvpost.io.objects import ObjectModel
 
+SAME_CP = 1e-3  # m: CPs of two sets closer than this are one point of the object (a corner both sets name)
+
+
 @dataclass(frozen=True)
 class CpSet:
-    """One CP set of an object with what the frame loop needs: the points, ids and the set's targets."""
+    """A model the frame loop identifies: a CP set of an object, or the union of all the object's sets. Each
+    point has its members, the (set id, CP number) pairs that name it (one, or several where sets share a CP)."""
 
     object: ObjectModel
-    set_id: str
-    ids: np.ndarray  # CP numbers
+    set_id: str  # "A"; a union joins its sets' ids: "A+B"
+    members: tuple[tuple[tuple[str, int], ...], ...]  # per point
     points: np.ndarray  # (N, 3) object frame
-    targets: np.ndarray  # (T, 3) object frame, the targets that link to this set
+    targets: np.ndarray  # (T, 3) object frame, the targets that link to this model's sets
     world_from_object: np.ndarray  # a-priori
 
     @property
     def key(self) -> str:
         return f"{self.object.id}/{self.set_id}"
 
+    @property
+    def is_union(self) -> bool:
+        return "+" in self.set_id
+
+    def label(self, i: int) -> str:
+        """Point i as frames.csv names it: its CP number in a set; set and number (the first naming it) in a union."""
+        sid, n = self.members[i][0]
+        return f"{sid}{n}" if self.is_union else str(n)
+
 
 def cp_sets_of(objects: list[ObjectModel]) -> list[CpSet]:
+    """Every CP set, and after an object's sets (when it has several) their union."""
     out = []
     for obj in objects:
         w = transform_matrix(obj.position, obj.orientation)
+        own = []
         for sid, pts in obj.cp_sets.items():
-            ids = np.array(sorted(pts))
+            ids = sorted(pts)
             targets = np.array([t.position for t in obj.targets if t.cp_set == sid]).reshape(-1, 3)
-            out.append(CpSet(obj, sid, ids, np.array([pts[i] for i in ids]), targets, w))
+            own.append(CpSet(obj, sid, tuple(((sid, n),) for n in ids), np.array([pts[n] for n in ids]), targets, w))
+        out += own
+        if len(own) > 1:
+            out.append(_union(own))
     return out
+
+
+def _union(sets: list[CpSet]) -> CpSet:
+    points: list[np.ndarray] = []
+    members: list[list[tuple[str, int]]] = []
+    for s in sets:
+        for p, m in zip(s.points, s.members):
+            same = next((k for k, q in enumerate(points) if np.linalg.norm(q - p) < SAME_CP), None)
+            if same is None:
+                points.append(p)
+                members.append(list(m))
+            else:
+                members[same] += m
+    return CpSet(sets[0].object, "+".join(s.set_id for s in sets), tuple(tuple(m) for m in members), np.array(points),
+                 np.vstack([s.targets for s in sets]), sets[0].world_from_object)

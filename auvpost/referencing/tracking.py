@@ -35,19 +35,21 @@ def tracking_priors(results: dict[float, FrameResult], objects: dict[str, CpSet]
 def reject_inconsistent(results: dict[float, FrameResult], rc: ReferenceConfig) -> None:
     """A referenced frame whose camera position in the object frame disagrees with where the other referenced
     frames within the tracking window (at least two) put it — their implied object poses applied to this frame's
-    navigation, median — by more than prior_k σ (its own σ and the tracking prior's) identified clutter: it is
-    unreferenced, to be retried under the tracking prior."""
+    navigation — identified clutter: it is unreferenced, to be retried under the tracking prior. Each disagreement
+    is measured in its own σ (both frames' σ and the navigation's drift over the time between them); the frame
+    disagrees when the median of them exceeds prior_k."""
     done = [r for r in results.values() if r.pose is not None]
     implied = {id(r): np.linalg.inv(r.world_from_object) for r in done}
     bad = []
     for r in done:
-        others = [implied[id(o)] for o in done if o is not r and o.set_key.split("/")[0] == r.set_key.split("/")[0]
+        others = [o for o in done if o is not r and o.set_key.split("/")[0] == r.set_key.split("/")[0]
                   and abs(o.t - r.t) <= rc.tracking_window]
         if len(others) < 2:
             continue
-        expected = np.median([(m @ r.world_from_rect)[:3, 3] for m in others], axis=0)
-        sigma = np.hypot(r.position_sigma, rc.tracking_sigma + rc.tracking_drift * rc.tracking_window)
-        if np.linalg.norm(r.pose.t - expected) > rc.prior_k * sigma:
+        z = [np.linalg.norm(r.pose.t - (implied[id(o)] @ r.world_from_rect)[:3, 3])
+             / np.hypot(np.hypot(r.position_sigma, o.position_sigma), rc.tracking_sigma + rc.tracking_drift * abs(o.t - r.t))
+             for o in others]
+        if np.median(z) > rc.prior_k:
             bad.append(r)
     for r in bad:
         r.pose, r.object_from_body, r.identified = None, None, {}
