@@ -64,13 +64,16 @@ class StereoSettings:
     corner_tile: int = 48  # px: a corner must reach `corner_relative` of the strongest response within this window,
     corner_relative: float = 0.02  # so that weak corners on dark parts of the image are kept beside bright ones
     corner_floor: float = 1e-7  # absolute Harris floor (grey levels scaled to 0..1; the image noise peaks near 1e-8)
-    max_corners: int = 600  # strongest first
+    corners_per_megapixel: float = 1950.0  # the strongest corners kept, by image area (600 on a 640 × 480 image): a
+    # larger image of the same view holds proportionally more corners, and a fixed count had left a 1280 × 960 rig's
+    # CPs out (held-out dive rig_35)
     subpix_window: int = 3  # px, half-size of the sub-pixel refinement window
     ncc_window: int = 11  # px, odd: correlation window
     min_ncc: float = 0.8
     uniqueness: float = 0.97  # the second-best NCC (beyond 2 px of the best) must be below this × the best
     min_disparity: float = 4.0  # px
-    max_disparity: float = 120.0  # px
+    min_range: float = 0.75  # m, the nearest a matched point may lie: the search covers f·b / min_range disparities
+    # (120 px on the 640 × 480 rig with a 0.2 m baseline, 366 px on a 1280 × 960 rig with 0.3 m)
     lr_tolerance: float = 1.0  # px: the right-to-left match must come back within this
     row_tolerance: float = 1.0  # px: the refined corners of a pair must lie on the same rectified row
     sigma_px: float = 0.4  # px, σ of a refined corner's image position (u and v) against the true 3-D corner: the
@@ -103,7 +106,7 @@ def harris_corners(grey: np.ndarray, s: StereoSettings) -> np.ndarray:
     margin = s.ncc_window  # corners whose correlation window leaves the image cannot be matched
     keep[:margin], keep[-margin:], keep[:, :margin], keep[:, -margin:] = False, False, False, False
     v, u = np.nonzero(keep)
-    order = np.argsort(-response[v, u], kind="stable")[: s.max_corners]
+    order = np.argsort(-response[v, u], kind="stable")[: int(round(s.corners_per_megapixel * grey.size / 1e6))]
     pts = np.column_stack([u[order], v[order]]).astype(np.float32).reshape(-1, 1, 2)
     if len(pts):
         cv2.cornerSubPix(grey, pts, (s.subpix_window, s.subpix_window), (-1, -1), SUBPIX_CRITERIA)
@@ -184,15 +187,17 @@ def _match(left, right, corners, half, d_lo, d_hi, min_ncc, uniqueness, lr_tol):
     return out
 
 
-def match_corners(left: np.ndarray, right: np.ndarray, s: StereoSettings) -> tuple[np.ndarray, np.ndarray]:
-    """Rectified grey images → (left corners (K, 2), right positions (K, 2)) of the matched corners; each right
-    position is refined on the right image's own corner, so a corner on an occluding edge keeps its geometry."""
+def match_corners(left: np.ndarray, right: np.ndarray, s: StereoSettings, max_disparity: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Rectified grey images → (left corners (K, 2), right positions (K, 2)) of the matched corners, searched up to
+    max_disparity px; each right position is refined on the right image's own corner, so a corner on an occluding
+    edge keeps its geometry."""
     left, right = _grey(left), _grey(right)
     corners = harris_corners(left, s)
     if len(corners) == 0:
         return np.zeros((0, 2)), np.zeros((0, 2))
     disp = _match(left.astype(np.float64), right.astype(np.float64), corners, s.ncc_window // 2,
-                  int(np.floor(s.min_disparity)), int(np.ceil(s.max_disparity)), s.min_ncc, s.uniqueness, s.lr_tolerance)
+                  int(np.floor(s.min_disparity)), int(np.ceil(max_disparity)), s.min_ncc, s.uniqueness, s.lr_tolerance)
     ok = disp > 0
     corners = corners[ok]
     guess = corners - np.column_stack([disp[ok], np.zeros(ok.sum())])
@@ -202,7 +207,7 @@ def match_corners(left: np.ndarray, right: np.ndarray, s: StereoSettings) -> tup
     refined = refined.reshape(-1, 2).astype(float)
     good = (np.abs(refined[:, 1] - corners[:, 1]) <= s.row_tolerance) & (np.linalg.norm(refined - guess, axis=1) <= 1.5)
     d = corners[:, 0] - refined[:, 0]
-    good &= (d >= s.min_disparity) & (d <= s.max_disparity)
+    good &= (d >= s.min_disparity) & (d <= max_disparity)
     return corners[good], refined[good]
 
 
@@ -231,5 +236,5 @@ def triangulate(left_px: np.ndarray, right_px: np.ndarray, K: np.ndarray, baseli
 def stereo_cloud(left: np.ndarray, right: np.ndarray, rectifier: Rectifier, s: StereoSettings) -> StereoCloud:
     """A raw stereo pair → its triangulated corner cloud in the rectified left frame."""
     rl, rr = rectifier.rectify(_grey(left), _grey(right))
-    lp, rp = match_corners(rl, rr, s)
+    lp, rp = match_corners(rl, rr, s, rectifier.K[0, 0] * rectifier.baseline / s.min_range)
     return triangulate(lp, rp, rectifier.K, rectifier.baseline, s.sigma_px, s.sigma_disparity)
