@@ -47,27 +47,18 @@ class Identification:
         return len(self.assignments) > 1
 
 
-def pair_tolerance(cloud: np.ndarray, cov: np.ndarray | None, sigma: float) -> np.ndarray:
-    """K_SIGMA σ of every cloud distance |c_j − c_k|: from the points' covariances projected on the line
-    joining them (stereo points are uncertain mostly along the viewing ray), or from an isotropic σ."""
-    if cov is None:
-        return np.full((len(cloud), len(cloud)), K_SIGMA * np.sqrt(2.0) * sigma)
-    diff = cloud[:, None, :] - cloud[None, :, :]
-    u = diff / np.maximum(np.linalg.norm(diff, axis=2, keepdims=True), 1e-12)
-    var = np.einsum("jka,jab,jkb->jk", u, cov, u) + np.einsum("jka,kab,jkb->jk", u, cov, u)
-    return K_SIGMA * np.sqrt(np.maximum(var, 1e-12))
-
-
 def _distances(p: np.ndarray) -> np.ndarray:
     return np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)
 
 
 @numba.njit(cache=True)
-def consistency_graph(dc: np.ndarray, dm: np.ndarray, tol: np.ndarray, allowed: np.ndarray) -> np.ndarray:
+def consistency_graph(cloud: np.ndarray, cov: np.ndarray, dm: np.ndarray, allowed: np.ndarray) -> np.ndarray:
     """Adjacency of the correspondences as bit rows (clique's layout): vertex j·N + i is cloud point j ↔ CP i (if
-    allowed[j, i]); two vertices are joined when they differ in both points and |d(c_j, c_k) − d(p_i, p_l)| ≤ tol[j, k].
-    Each CP's distances are sorted once, so a cloud pair visits only the CP pairs within its tolerance."""
-    m, n = dc.shape[0], dm.shape[0]
+    allowed[j, i]); two vertices are joined when they differ in both points and |d(c_j, c_k) − d(p_i, p_l)| is
+    within K_SIGMA σ of the cloud distance (its σ from the points' covariances projected on the line joining them:
+    stereo points are uncertain mostly along the viewing ray). Each CP's distances are sorted once, so a cloud pair
+    visits only the CP pairs within its tolerance."""
+    m, n = cloud.shape[0], dm.shape[0]
     nv = m * n
     rows = np.zeros((nv, max(1, (nv + 63) // 64)), np.uint64)
     by_distance = np.empty((n, n), np.int64)
@@ -75,9 +66,18 @@ def consistency_graph(dc: np.ndarray, dm: np.ndarray, tol: np.ndarray, allowed: 
     for i in range(n):
         by_distance[i] = np.argsort(dm[i])
         sorted_dm[i] = dm[i][by_distance[i]]
+    u = np.empty(3)
     for j in range(m):
         for k in range(j + 1, m):
-            d, t = dc[j, k], tol[j, k]
+            for x in range(3):
+                u[x] = cloud[j, x] - cloud[k, x]
+            d = np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+            u /= max(d, 1e-12)
+            var = 0.0
+            for x in range(3):
+                for y in range(3):
+                    var += u[x] * (cov[j, x, y] + cov[k, x, y]) * u[y]
+            t = K_SIGMA * np.sqrt(max(var, 1e-12))
             for i in range(n):
                 if not allowed[j, i]:
                     continue
@@ -94,43 +94,52 @@ def consistency_graph(dc: np.ndarray, dm: np.ndarray, tol: np.ndarray, allowed: 
 
 
 @numba.njit(cache=True)
-def orient_graph(rows: np.ndarray, diff: np.ndarray, info: np.ndarray, model: np.ndarray, gate2: float) -> None:
-    """Keep only the edges whose cloud vector c_k − c_j, rotated into the model frame (diff[j, k]), equals the model
-    vector p_l − p_i within the Mahalanobis gate (info[j, k]: its information matrix)."""
+def orient_graph(rows: np.ndarray, cloud: np.ndarray, cov: np.ndarray, rotation: np.ndarray, rotation_sigma: float,
+                 model: np.ndarray, gate2: float) -> None:
+    """Keep only the edges whose cloud vector c_k − c_j, rotated into the model frame, equals the model vector
+    p_l − p_i within the Mahalanobis gate: the points' covariances plus the prior rotation's uncertainty
+    (σ_rot · length, isotropic). The edges are visited through the set bits of the rows, and a cloud pair's
+    information matrix is computed once, when its first edge is met."""
     n = model.shape[0]
-    m = diff.shape[0]
+    m = cloud.shape[0]
+    words = rows.shape[1]
+    diff = np.empty((m, 3))
+    info = np.empty((m, 3, 3))
+    seen = np.zeros(m, np.int64)  # the j for which diff[k] and info[k] hold the pair (j, k), else −1
+    seen[:] = -1
     for j in range(m):
-        for k in range(j + 1, m):
-            for i in range(n):
-                a = j * n + i
-                for l in range(n):
-                    b = k * n + l
-                    bit_b = np.uint64(1) << np.uint64(b & 63)
-                    if rows[a, b >> 6] & bit_b == 0:
+        for i in range(n):
+            a = j * n + i
+            for w in range((a + 1) >> 6, words):
+                bits = rows[a, w]
+                while bits != 0:
+                    low = bits & (~bits + np.uint64(1))
+                    bits ^= low
+                    b = w * 64 + int(np.log2(float(low)) + 0.5)
+                    if b <= a:
                         continue
-                    r0 = diff[j, k, 0] - (model[l, 0] - model[i, 0])
-                    r1 = diff[j, k, 1] - (model[l, 1] - model[i, 1])
-                    r2 = diff[j, k, 2] - (model[l, 2] - model[i, 2])
-                    q = (r0 * (info[j, k, 0, 0] * r0 + info[j, k, 0, 1] * r1 + info[j, k, 0, 2] * r2)
-                         + r1 * (info[j, k, 1, 0] * r0 + info[j, k, 1, 1] * r1 + info[j, k, 1, 2] * r2)
-                         + r2 * (info[j, k, 2, 0] * r0 + info[j, k, 2, 1] * r1 + info[j, k, 2, 2] * r2))
+                    k, l = b // n, b % n
+                    if seen[k] != j:
+                        seen[k] = j
+                        diff[k] = rotation @ (cloud[k] - cloud[j])
+                        pair = rotation @ (cov[j] + cov[k]) @ rotation.T
+                        extra = rotation_sigma * rotation_sigma * np.sum(diff[k] ** 2) + 1e-12
+                        for x in range(3):
+                            pair[x, x] += extra
+                        info[k] = np.linalg.inv(pair)
+                    r0 = diff[k, 0] - (model[l, 0] - model[i, 0])
+                    r1 = diff[k, 1] - (model[l, 1] - model[i, 1])
+                    r2 = diff[k, 2] - (model[l, 2] - model[i, 2])
+                    f = info[k]
+                    q = (r0 * (f[0, 0] * r0 + f[0, 1] * r1 + f[0, 2] * r2)
+                         + r1 * (f[1, 0] * r0 + f[1, 1] * r1 + f[1, 2] * r2)
+                         + r2 * (f[2, 0] * r0 + f[2, 1] * r1 + f[2, 2] * r2))
                     if q > gate2:
-                        rows[a, b >> 6] &= ~bit_b
+                        rows[a, w] &= ~low
                         rows[b, a >> 6] &= ~(np.uint64(1) << np.uint64(a & 63))
 
 
 ORIENT_GATE2 = 14.16  # χ²(3) at 99.7 %: the 3-σ gate of a 3-D vector
-
-
-def _orientation_information(cloud, cov, sigma, rotation, rotation_sigma):
-    """Rotated cloud difference vectors and their information: the points' covariances plus the prior rotation's
-    uncertainty (σ_rot · length, isotropic)."""
-    diff = (cloud[None, :, :] - cloud[:, None, :]) @ rotation.T
-    length2 = np.sum(diff ** 2, axis=2)
-    covs = cov if cov is not None else np.broadcast_to(np.eye(3) * sigma ** 2, (len(cloud), 3, 3))
-    pair = rotation @ (covs[:, None] + covs[None, :]) @ rotation.T
-    pair = pair + (rotation_sigma ** 2 * length2 + 1e-12)[:, :, None, None] * np.eye(3)
-    return np.ascontiguousarray(diff), np.ascontiguousarray(np.linalg.inv(pair))
 
 
 def correspondence_graph(model: np.ndarray, cloud: np.ndarray, *, cov: np.ndarray | None = None, sigma: float = 0.01,
@@ -139,9 +148,11 @@ def correspondence_graph(model: np.ndarray, cloud: np.ndarray, *, cov: np.ndarra
     """The graph identify_clique searches (bit rows; the arguments as there)."""
     n, m = len(model), len(cloud)
     allowed = np.ones((m, n), np.bool_) if allowed is None else np.ascontiguousarray(allowed, np.bool_)
-    adj = consistency_graph(_distances(cloud), _distances(model), pair_tolerance(cloud, cov, sigma), allowed)
+    cloud = np.ascontiguousarray(cloud, np.float64)
+    covs = np.ascontiguousarray(cov if cov is not None else np.broadcast_to(np.eye(3) * sigma ** 2, (m, 3, 3)), np.float64)
+    adj = consistency_graph(cloud, covs, _distances(model), allowed)
     if rotation is not None:
-        orient_graph(adj, *_orientation_information(cloud, cov, sigma, rotation, rotation_sigma),
+        orient_graph(adj, cloud, covs, np.ascontiguousarray(rotation, np.float64), float(rotation_sigma),
                      np.ascontiguousarray(model, np.float64), ORIENT_GATE2)
     return adj
 
