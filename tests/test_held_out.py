@@ -1,9 +1,10 @@
-"""`auvpost reconstruct` on a dive the defaults were not tuned on (the manifold, seed 5: another layout and
-track): the model's scale is the rig's, not what COLMAP's alignment to the navigation priors makes of it
-(benchmarks/accuracy.py has the whole held-out set)."""
+"""`reconstruct` and `reference` on a dive the defaults were not tuned on (the manifold, seed 5: another layout and
+track; benchmarks/accuracy.py has the whole held-out set): the model's scale is the rig's, not what COLMAP's
+alignment to the navigation priors makes of it, and referencing reaches the frames no single CP set covers."""
 
 from __future__ import annotations
 
+import csv
 import json
 
 import numpy as np
@@ -34,3 +35,21 @@ def test_a_held_out_dive_keeps_the_rigs_metric_scale(photo_dive, tmp_path):
     centres = {im.name: im.cam_from_world().inverse().translation for im in rec.images.values() if im.has_pose}
     gaps = [np.linalg.norm(c - centres["left/" + n[6:]]) for n, c in centres.items() if n.startswith("right/")]
     assert len(gaps) > 10 and np.allclose(gaps, 0.2, atol=1e-5), (np.min(gaps), np.max(gaps))
+
+
+def test_a_held_out_dive_is_referenced_where_no_single_cp_set_suffices(photo_dive, tmp_path):
+    result = run_cli("reference", photo_dive, "--out", tmp_path / "ws")
+    assert result.exit_code == 0, result.stderr
+    audit = json.loads((tmp_path / "ws" / "reference" / "audit.json").read_text())
+    # the object's two CP sets as one model referenced frames in which neither set alone showed enough CPs: the
+    # single sets alone reached 60 % of the frames with four CPs in view
+    assert audit["frames_by_cp_set"]["manifold_1/A+B"] >= 3
+    assert audit["frames_with_4_cps_visible"] >= 10 and audit["referenced_share_of_those"] >= 0.7
+    with open(tmp_path / "ws" / "reference" / "frames.csv") as fh:
+        rows = [r for r in csv.DictReader(fh) if r["referenced"] == "1"]
+    error = np.array([float(r["position_error_vs_truth_m"]) for r in rows])
+    sigma = np.array([float(r["position_sigma_m"]) for r in rows])
+    nav = np.array([float(r["nav_error_vs_truth_m"]) for r in rows])
+    assert np.median(error) < 0.05 and np.median(error / sigma) <= 1.2
+    # a frame that took in a clutter corner (the audit counts them) is still placed far better than the navigation
+    assert error.max() < 0.2 < np.median(nav)
