@@ -38,8 +38,13 @@ def database_prior(obj: ObjectModel, world_from_object: np.ndarray, nav_sigma: f
                  cfg.min_points, "database")
 
 
+def carried_sigma(anchor_sigma: float, dt: float, cfg: ReferenceConfig) -> float:
+    """1-σ of a position referenced dt s away (its own σ anchor_sigma), carried over by the navigation's
+    short-term accuracy."""
+    return float(np.hypot(anchor_sigma, cfg.tracking_sigma + cfg.tracking_drift * abs(dt)))
+
+
 def tracking_prior(world_from_object: np.ndarray, dt: float, anchor_sigma: float, cfg: ReferenceConfig) -> Prior:
     """The pose a frame referenced dt s away gave (its own σ anchor_sigma), carried over by the navigation."""
-    sigma = float(np.hypot(anchor_sigma, cfg.tracking_sigma + cfg.tracking_drift * abs(dt)))
-    return Prior(world_from_object, sigma, float(np.deg2rad(cfg.tracking_heading_sigma_deg)), cfg.tracking_min_points,
+    return Prior(world_from_object, carried_sigma(anchor_sigma, dt, cfg), float(np.deg2rad(cfg.tracking_heading_sigma_deg)), cfg.tracking_min_points,
                  "tracking")

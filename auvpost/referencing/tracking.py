@@ -8,7 +8,7 @@ import numpy as np
 
 from auvpost.referencing.config import ReferenceConfig
 from auvpost.referencing.frame import FrameResult
-from auvpost.referencing.priors import Prior, tracking_prior
+from auvpost.referencing.priors import Prior, carried_sigma, tracking_prior
 from auvpost.referencing.sets import CpSet
 
 def tracking_priors(results: dict[float, FrameResult], objects: dict[str, CpSet], rc: ReferenceConfig
@@ -47,7 +47,7 @@ def reject_inconsistent(results: dict[float, FrameResult], rc: ReferenceConfig) 
         if len(others) < 2:
             continue
         z = [np.linalg.norm(r.pose.t - (implied[id(o)] @ r.world_from_rect)[:3, 3])
-             / np.hypot(np.hypot(r.position_sigma, o.position_sigma), rc.tracking_sigma + rc.tracking_drift * abs(o.t - r.t))
+             / np.hypot(r.position_sigma, carried_sigma(o.position_sigma, o.t - r.t, rc))
              for o in others]
         if np.median(z) > rc.prior_k:
             bad.append(r)
