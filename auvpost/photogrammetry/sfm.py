@@ -405,7 +405,9 @@ def _overlapping_frames(rec: pycolmap.Reconstruction, images: ImageSet, config: 
 
 
 def _bundle_adjust(rec: pycolmap.Reconstruction) -> None:
-    """Poses and points refined, the rig and the intrinsics held (calibrated); the gauge fixed by two cameras."""
+    """Poses and points refined, the rig and the intrinsics held (calibrated). The gauge is the best-observed
+    frame, held where it is, and the rig's baseline: COLMAP's two-camera gauge would also fix the distance from
+    one camera to another, which, between two frames, is the navigation's (1 % off on a held-out murky dive)."""
     ba = pycolmap.BundleAdjustmentOptions()
     ba.refine_focal_length = ba.refine_principal_point = ba.refine_extra_params = False
     ba.refine_sensor_from_rig = False
@@ -415,7 +417,9 @@ def _bundle_adjust(rec: pycolmap.Reconstruction) -> None:
     config = pycolmap.BundleAdjustmentConfig()
     for image_id in rec.reg_image_ids():
         config.add_image(image_id)
-    config.fix_gauge(pycolmap.BundleAdjustmentGauge.TWO_CAMS_FROM_WORLD)
+    anchor = max((f for f in rec.frames.values() if f.has_pose),
+                 key=lambda f: sum(rec.image(d.id).num_points3D for d in f.data_ids))
+    config.set_constant_rig_from_world_pose(anchor.frame_id)
     pycolmap.create_default_bundle_adjuster(ba, config, rec).solve()
 
 

@@ -69,6 +69,11 @@ class FrameResult:
     position_sigma: float = float("nan")  # m, RMS 3-D σ of the referenced vehicle position
 
     @property
+    def object_id(self) -> str:
+        """The object of the model it was referenced to ("" when none)."""
+        return self.set_key.split("/")[0]
+
+    @property
     def world_from_object(self) -> np.ndarray:
         """The object's pose this frame's referencing implies (navigation ∘ stereo)."""
         return self.world_from_rect @ np.linalg.inv(self.pose.matrix)

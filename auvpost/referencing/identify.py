@@ -105,8 +105,7 @@ def orient_graph(rows: np.ndarray, cloud: np.ndarray, cov: np.ndarray, rotation:
     words = rows.shape[1]
     diff = np.empty((m, 3))
     info = np.empty((m, 3, 3))
-    seen = np.zeros(m, np.int64)  # the j for which diff[k] and info[k] hold the pair (j, k), else −1
-    seen[:] = -1
+    seen = np.full(m, -1, np.int64)  # the j for which diff[k] and info[k] hold the pair (j, k), else −1
     for j in range(m):
         for i in range(n):
             a = j * n + i

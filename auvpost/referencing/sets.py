@@ -31,7 +31,8 @@ class CpSet:
 
     @property
     def is_union(self) -> bool:
-        return "+" in self.set_id
+        """Whether the model joins several sets (its points' members name more than one set id)."""
+        return len({sid for point in self.members for sid, _ in point}) > 1
 
     def label(self, i: int) -> str:
         """Point i as frames.csv names it: its CP number in a set; set and number (the first naming it) in a union."""

@@ -17,7 +17,7 @@ def tracking_priors(results: dict[float, FrameResult], objects: dict[str, CpSet]
     the referenced frame that gives the tightest prior (its own σ with the drift since), not merely the nearest; a
     poorly fixed pose carried over as if exact is how a wrong pose spreads to its neighbours."""
     anchors = {oid: [(r.t, r.world_from_object, r.position_sigma) for r in results.values() if r.pose is not None
-                     and r.set_key.split("/")[0] == oid] for oid in objects}
+                     and r.object_id == oid] for oid in objects}
     retry = {}
     for t, r in results.items():
         if r.pose is not None:
@@ -42,7 +42,7 @@ def reject_inconsistent(results: dict[float, FrameResult], rc: ReferenceConfig) 
     implied = {id(r): np.linalg.inv(r.world_from_object) for r in done}
     bad = []
     for r in done:
-        others = [o for o in done if o is not r and o.set_key.split("/")[0] == r.set_key.split("/")[0]
+        others = [o for o in done if o is not r and o.object_id == r.object_id
                   and abs(o.t - r.t) <= rc.tracking_window]
         if len(others) < 2:
             continue

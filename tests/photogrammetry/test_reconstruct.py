@@ -16,7 +16,10 @@ import yaml
 from tests.conftest import SAMPLE
 from tests.helpers import assert_clean_error, run_cli
 
-FAST = {"reconstruct": {"sift_max_features": 2048, "spatial_neighbors": 10, "target_triangles": 40000, "texture_size": 1024}}
+# the tests' windows at a fraction of the defaults' cost: fewer SIFT features, found at the images' own size (no 2×
+# upsampling first), a smaller mesh and texture
+FAST = {"reconstruct": {"sift_max_features": 2048, "sift_first_octave": 0, "spatial_neighbors": 10,
+                        "target_triangles": 40000, "texture_size": 1024}}
 
 
 @pytest.fixture(scope="module")
