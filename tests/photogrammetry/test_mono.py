@@ -69,7 +69,9 @@ def test_a_folder_of_one_cameras_images_gets_a_dense_model(mono_dive, window, tm
         for i, frame in enumerate(log.stereo(start=window[0], stop=window[1])):
             cv2.imwrite(str(folder / f"img_{i:03d}.png"), frame.left)
             times[f"img_{i:03d}.jpg"] = frame.t
-    result = run_cli("reconstruct", folder, "--out", tmp_path / "ws")
+    cfg = tmp_path / "fast.yaml"
+    cfg.write_text(yaml.safe_dump(FAST))
+    result = run_cli("reconstruct", folder, "--out", tmp_path / "ws", "--config", cfg)
     assert result.exit_code == 0, result.stderr
     out = tmp_path / "ws" / "reconstruct"
     m = json.loads((out / "metrics.json").read_text())

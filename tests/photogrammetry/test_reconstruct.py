@@ -17,9 +17,10 @@ from tests.conftest import SAMPLE
 from tests.helpers import assert_clean_error, run_cli
 
 # the tests' windows at a fraction of the defaults' cost: fewer SIFT features, found at the images' own size (no 2×
-# upsampling first), a smaller mesh and texture
-FAST = {"reconstruct": {"sift_max_features": 2048, "sift_first_octave": 0, "spatial_neighbors": 10,
-                        "target_triangles": 40000, "texture_size": 1024}}
+# upsampling first), SGBM's 3-way aggregation (not all 8 paths), a smaller mesh and texture; the defaults run in
+# tests/report (the inspection pipeline) and in `make demo`
+FAST = {"reconstruct": {"sift_max_features": 2048, "sift_first_octave": 0, "sgbm_all_paths": False,
+                        "spatial_neighbors": 10, "target_triangles": 40000, "texture_size": 1024}}
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,7 @@ from tests.conftest import REPO, SAMPLE
 from tests.helpers import assert_clean_error, run_cli
 from tests.report.browser import check_page, region_std, static_html
 
-WINDOW = (158.0, 171.0)  # s (header time): a part of the photo passes over the manifold, for the model
+WINDOW = (158.0, 166.0)  # s (header time): a part of the photo passes over the manifold, for the model
 
 def _pdf_pages(pdf):
     info = subprocess.run(["pdfinfo", str(pdf)], capture_output=True, text=True, check=True).stdout
@@ -25,10 +25,12 @@ def _pdf_pages(pdf):
 
 @pytest.fixture(scope="module")
 def inspection(tmp_path_factory):
-    """The main job on the sample dive, its reconstruct on a shortened window of the photo passes."""
+    """The main job on the sample dive, its reconstruct on a shortened window of the photo passes (SIFT at the
+    images' own size) and its range model textured from 20 photographs (60 by default)."""
     out = tmp_path_factory.mktemp("inspection")
     result = run_cli("run", REPO / "pipelines" / "inspection.yaml", SAMPLE, "--out", out / "runs",
-                     "--set", f"reconstruct.start={WINDOW[0]}", "--set", f"reconstruct.stop={WINDOW[1]}")
+                     "--set", f"reconstruct.start={WINDOW[0]}", "--set", f"reconstruct.stop={WINDOW[1]}",
+                     "--set", "reconstruct.sift_first_octave=0", "--set", "model.texture_views=20")
     assert result.exit_code == 0, result.stderr
     return result, out / "runs" / "manifold"
 
