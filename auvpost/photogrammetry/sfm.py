@@ -407,7 +407,7 @@ def _overlapping_frames(rec: pycolmap.Reconstruction, images: ImageSet, config: 
 def _bundle_adjust(rec: pycolmap.Reconstruction) -> None:
     """Poses and points refined, the rig and the intrinsics held (calibrated). The gauge is the best-observed
     frame, held where it is, and the rig's baseline: COLMAP's two-camera gauge would also fix the distance from
-    one camera to another, which, between two frames, is the navigation's (1 % off on a held-out murky dive)."""
+    one camera to another, which, between two frames, is the navigation's (tests/photogrammetry/test_sfm.py)."""
     ba = pycolmap.BundleAdjustmentOptions()
     ba.refine_focal_length = ba.refine_principal_point = ba.refine_extra_params = False
     ba.refine_sensor_from_rig = False
