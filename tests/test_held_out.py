@@ -9,19 +9,17 @@ import json
 
 import numpy as np
 import pycolmap
-import yaml
 
 from auvpost.io.bag import DiveLog
 from tests.helpers import run_cli
-from tests.photogrammetry.test_reconstruct import FAST
+from tests.photogrammetry.test_reconstruct import fast_config
 
 
 def test_a_held_out_dive_keeps_the_rigs_metric_scale(photo_dive, tmp_path):
     with DiveLog(photo_dive) as log:
         times = np.array([f.t for f in log.stereo()])
     start = float(times[len(times) // 3])  # 16 s in the photo passes over the manifold
-    cfg = tmp_path / "fast.yaml"
-    cfg.write_text(yaml.safe_dump(FAST))
+    cfg = fast_config(tmp_path)
     result = run_cli("reconstruct", photo_dive, "--out", tmp_path / "ws", "--start", f"{start:.3f}",
                      "--stop", f"{start + 16.0:.3f}", "--config", cfg)
     assert result.exit_code == 0, result.stderr

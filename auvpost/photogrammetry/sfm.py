@@ -316,7 +316,7 @@ def _map_from_navigation(images: ImageSet, db: Path, work: Path, seconds: dict[s
     _bundle_adjust(rec)
     minimum = _mapping_options(fixed_intrinsics=True).mapper.abs_pose_min_num_inliers
     for frame_id, frame in list(rec.frames.items()):
-        if frame.has_pose and sum(rec.image(d.id).num_points3D for d in frame.data_ids) < minimum:
+        if frame.has_pose and _observations(rec, frame) < minimum:
             rec.deregister_frame(frame_id)
     seconds["map"] = time.perf_counter() - t0
     advance(1)
@@ -404,6 +404,11 @@ def _overlapping_frames(rec: pycolmap.Reconstruction, images: ImageSet, config: 
     return sorted({(min(i, j), max(i, j)) for i, best in ranked.items() for _, j in sorted(best)[:config.view_neighbors]})
 
 
+def _observations(rec: pycolmap.Reconstruction, frame: pycolmap.Frame) -> int:
+    """The SfM points a frame's images observe, all its cameras together."""
+    return sum(rec.image(d.id).num_points3D for d in frame.data_ids)
+
+
 def _bundle_adjust(rec: pycolmap.Reconstruction) -> None:
     """Poses and points refined, the rig and the intrinsics held (calibrated). The gauge is the best-observed
     frame, held where it is, and the rig's baseline: COLMAP's two-camera gauge would also fix the distance from
@@ -417,8 +422,7 @@ def _bundle_adjust(rec: pycolmap.Reconstruction) -> None:
     config = pycolmap.BundleAdjustmentConfig()
     for image_id in rec.reg_image_ids():
         config.add_image(image_id)
-    anchor = max((f for f in rec.frames.values() if f.has_pose),
-                 key=lambda f: sum(rec.image(d.id).num_points3D for d in f.data_ids))
+    anchor = max((f for f in rec.frames.values() if f.has_pose), key=lambda f: _observations(rec, f))
     config.set_constant_rig_from_world_pose(anchor.frame_id)
     pycolmap.create_default_bundle_adjuster(ba, config, rec).solve()
 

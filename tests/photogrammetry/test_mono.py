@@ -12,7 +12,6 @@ import numpy as np
 import open3d as o3d
 import pycolmap
 import pytest
-import yaml
 
 from auvpost import meshes
 from auvpost.io.bag import DiveLog
@@ -23,7 +22,7 @@ from auvpost.photogrammetry.sfm import similarity
 from auvpost.sim.dive import simulate
 from tests.conftest import sim_config
 from tests.helpers import run_cli
-from tests.photogrammetry.test_reconstruct import FAST
+from tests.photogrammetry.test_reconstruct import fast_config
 
 WINDOW = 16.0  # s of the photo passes: 32 images
 
@@ -45,8 +44,7 @@ def window(mono_dive):
 
 
 def test_a_mono_dive_is_metric_from_the_navigation(mono_dive, window, tmp_path):
-    cfg = tmp_path / "fast.yaml"
-    cfg.write_text(yaml.safe_dump(FAST))
+    cfg = fast_config(tmp_path)
     result = run_cli("reconstruct", mono_dive, "--out", tmp_path / "ws", "--start", f"{window[0]:.3f}",
                      "--stop", f"{window[1]:.3f}", "--config", cfg)
     assert result.exit_code == 0, result.stderr
@@ -69,8 +67,7 @@ def test_a_folder_of_one_cameras_images_gets_a_dense_model(mono_dive, window, tm
         for i, frame in enumerate(log.stereo(start=window[0], stop=window[1])):
             cv2.imwrite(str(folder / f"img_{i:03d}.png"), frame.left)
             times[f"img_{i:03d}.jpg"] = frame.t
-    cfg = tmp_path / "fast.yaml"
-    cfg.write_text(yaml.safe_dump(FAST))
+    cfg = fast_config(tmp_path)
     result = run_cli("reconstruct", folder, "--out", tmp_path / "ws", "--config", cfg)
     assert result.exit_code == 0, result.stderr
     out = tmp_path / "ws" / "reconstruct"

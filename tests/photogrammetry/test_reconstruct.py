@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import open3d as o3d
@@ -17,10 +18,17 @@ from tests.conftest import SAMPLE
 from tests.helpers import assert_clean_error, run_cli
 
 # the tests' windows at a fraction of the defaults' cost: fewer SIFT features, found at the images' own size (no 2×
-# upsampling first), SGBM's 3-way aggregation (not all 8 paths), a smaller mesh and texture; the defaults run in
-# tests/report (the inspection pipeline) and in `make demo`
+# upsampling first), SGBM's 3-way aggregation (not all 8 paths), a smaller mesh and texture; the dense defaults run
+# in tests/report (the inspection pipeline), all the defaults in `make demo`
 FAST = {"reconstruct": {"sift_max_features": 2048, "sift_first_octave": 0, "sgbm_all_paths": False,
                         "spatial_neighbors": 10, "target_triangles": 40000, "texture_size": 1024}}
+
+
+def fast_config(folder: Path) -> Path:
+    """FAST written as a --config file in folder."""
+    path = folder / "fast.yaml"
+    path.write_text(yaml.safe_dump(FAST))
+    return path
 
 
 @pytest.fixture(scope="module")

@@ -68,7 +68,7 @@ def test_the_rigs_baseline_sets_the_scale_not_the_navigation():
     _bundle_adjust(rec)
     centres = np.array([rec.frames[f + 1].rig_from_world.inverse().translation for f in range(len(truth))])
     # every frame's distance from the first, not only the span: COLMAP's gauge of two cameras (of two frames) left
-    # them up to 3 % off here (and the held-out murky_34 dive's model 1.25 % off in scale)
+    # them up to 3 % off here
     got = np.linalg.norm(centres[1:] - centres[0], axis=1)
     want = np.linalg.norm(truth[1:] - truth[0], axis=1)
     assert np.abs(got / want - 1.0).max() < 0.002, got / want
