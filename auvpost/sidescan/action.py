@@ -255,9 +255,7 @@ def _add_line(mosaic: Mosaic, line: Line, nadir: float) -> None:
     for k, side in enumerate(SIDES):
         px, py = sample_positions(line.x, line.y, line.heading, g, side, offsets)
         seen = np.where(g > nadir, line.norm[:, k], np.nan)  # the nadir's glare is no seabed
-        values = np.broadcast_to(seen[:, None, :], px.shape)
-        ground = np.broadcast_to(g[None, None, :], px.shape)
-        mosaic.add(px.ravel(), py.ravel(), ground.ravel(), values.ravel())
+        mosaic.add(px, py, g, seen)
 
 
 def _contact_record(number: int, line: Line, c: Contact, projection: Projection) -> dict:

@@ -3,6 +3,7 @@ overlapping samples resolved in favour of the one nearer its nadir (the sharper 
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 
@@ -16,22 +17,33 @@ class Mosaic:
         cols = int(np.ceil((hi[0] - self.x0) / resolution)) + 1
         rows = int(np.ceil((hi[1] - self.y0) / resolution)) + 1
         self.values = np.full((rows, cols), np.nan, np.float32)  # row 0 south
-        self.nearest = np.full((rows, cols), np.inf, np.float32)
+        self.nearest = np.full((rows, cols), np.inf)  # float64: equal ground ranges stay equal (the first wins)
 
     def add(self, x: np.ndarray, y: np.ndarray, ground: np.ndarray, values: np.ndarray) -> None:
-        """Samples at world points (x, y) with their ground ranges and values (NaN values are skipped)."""
-        keep = np.isfinite(values) & np.isfinite(x) & np.isfinite(y)
-        col = np.floor((x[keep] - self.x0) / self.resolution).astype(np.int64)
-        row = np.floor((y[keep] - self.y0) / self.resolution).astype(np.int64)
-        inside = (row >= 0) & (row < self.values.shape[0]) & (col >= 0) & (col < self.values.shape[1])
-        row, col, g, v = row[inside], col[inside], ground[keep][inside], values[keep][inside]
-        order = np.lexsort((g, row * self.values.shape[1] + col))  # per cell, the nearest-nadir sample first
-        flat = (row * self.values.shape[1] + col)[order]
-        first = np.concatenate([[True], flat[1:] != flat[:-1]])
-        flat, g, v = flat[first], g[order][first], v[order][first]
-        better = g < self.nearest.ravel()[flat]
-        self.nearest.ravel()[flat[better]] = g[better]
-        self.values.ravel()[flat[better]] = v[better]
+        """A side's swath: world points x, y (pings × offsets × bins), each bin's ground range (bins,) and each
+        ping's value per bin (pings × bins; NaN is skipped)."""
+        _add_nearest(self.values, self.nearest, np.ascontiguousarray(x, np.float64), np.ascontiguousarray(y, np.float64),
+                     np.ascontiguousarray(ground, np.float64), np.ascontiguousarray(values, np.float64),
+                     self.x0, self.y0, self.resolution)
+
+
+@numba.njit(cache=True)
+def _add_nearest(grid, nearest, x, y, ground, values, x0, y0, resolution):
+    """Per cell, the sample with the smallest ground range so far (the first of equals, in the swath's order)."""
+    rows, cols = grid.shape
+    for p in range(x.shape[0]):
+        for o in range(x.shape[1]):
+            for b in range(x.shape[2]):
+                v, xs, ys = values[p, b], x[p, o, b], y[p, o, b]
+                if not (np.isfinite(v) and np.isfinite(xs) and np.isfinite(ys)):
+                    continue
+                c = int(np.floor((xs - x0) / resolution))
+                r = int(np.floor((ys - y0) / resolution))
+                if r < 0 or r >= rows or c < 0 or c >= cols:
+                    continue
+                if ground[b] < nearest[r, c]:
+                    nearest[r, c] = ground[b]
+                    grid[r, c] = v
 
 
 def sample_positions(east: np.ndarray, north: np.ndarray, heading_deg: np.ndarray, ground: np.ndarray,
