@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 # ENU ← NED swaps x/y and flips z; FLU ← FRD flips y and z. Both are their own inverse.
 R_ENU_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
@@ -13,11 +12,18 @@ R_FLU_FRD = np.diag([1.0, -1.0, -1.0])
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """(…, 4) quaternions → (…, 3, 3) rotation matrices."""
     q = np.asarray(q, dtype=float)
-    return Rotation.from_quat(q.reshape(-1, 4)).as_matrix().reshape(q.shape[:-1] + (3, 3))
+    x, y, z, w = np.moveaxis(q / np.linalg.norm(q, axis=-1, keepdims=True), -1, 0)
+    m = np.empty(q.shape[:-1] + (3, 3))
+    m[..., 0, 0], m[..., 0, 1], m[..., 0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)
+    m[..., 1, 0], m[..., 1, 1], m[..., 1, 2] = 2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)
+    m[..., 2, 0], m[..., 2, 1], m[..., 2, 2] = 2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)
+    return m
 
 
 def matrix_to_quat(m: np.ndarray) -> np.ndarray:
     """(…, 3, 3) rotation matrices → (…, 4) quaternions with w ≥ 0."""
+    from scipy.spatial.transform import Rotation  # here: scipy.spatial costs a third of a second to import
+
     m = np.asarray(m, dtype=float)
     q = Rotation.from_matrix(m.reshape(-1, 3, 3)).as_quat()
     q[q[:, 3] < 0] *= -1

@@ -181,12 +181,16 @@ def end_to_end(dive: Path, res: float, scratch: Path) -> tuple[float, float]:
     auvpost_cmd = [sys.executable, "-m", "auvpost.cli.main", "--quiet", "map", str(dive), "--out", str(scratch / "ws"),
                    "--resolution", str(res), "--force"]
     octomap_cmd = [sys.executable, __file__, "--octomap", str(dive), str(res), str(scratch / "octomap.bt")]
-    subprocess.run(auvpost_cmd, check=True)  # fills the numba cache of a new checkout; not timed
+    # Python's bytecode cache on for both, as in any installed package (a sandbox may set PYTHONDONTWRITEBYTECODE,
+    # and every fresh process would then compile the sources it imports)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    for cmd in (auvpost_cmd, octomap_cmd):  # fill the numba and bytecode caches of a new checkout; not timed
+        subprocess.run(cmd, check=True, env=env)
     times: dict[str, list[float]] = {"auvpost": [], "octomap": []}
     for _ in range(END_TO_END):
         for name, cmd in (("auvpost", auvpost_cmd), ("octomap", octomap_cmd)):
             t0 = time.perf_counter()
-            subprocess.run(cmd, check=True)
+            subprocess.run(cmd, check=True, env=env)
             times[name].append(time.perf_counter() - t0)
     return float(np.median(times["auvpost"])), float(np.median(times["octomap"]))
 

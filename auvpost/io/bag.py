@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import re
 from collections import deque
@@ -18,7 +19,7 @@ from rosbags.image import ImageError
 from auvpost.geometry import quat_to_matrix
 from auvpost.io import custom, decode
 from auvpost.io.errors import IngestError
-from auvpost.io.msgs import typestore
+from auvpost.io.msgs import fast_reader, typestore
 from auvpost.io.nav import GapPolicy, NavTrack
 from auvpost.io.records import CameraCalibration, NavSample, Role, SidescanPing, SonarPing, StereoFrame, TopicInfo
 from auvpost.io.tf import TfTree
@@ -268,9 +269,13 @@ class DiveLog:
             kwargs["start"] = int(start * 1e9)
         if stop is not None:
             kwargs["stop"] = int(stop * 1e9)
+        readers = {}
+        for c in conns:
+            fast = fast_reader(reader.typestore, c.msgtype) if reader.is2 else None
+            readers[c.msgtype] = fast or functools.partial(reader.deserialize, typ=c.msgtype)
         try:
             for conn, ts, raw in reader.messages(connections=conns, **kwargs):
-                yield conn.topic, conn.msgtype, ts, reader.deserialize(raw, conn.msgtype)
+                yield conn.topic, conn.msgtype, ts, readers[conn.msgtype](raw)
         except IngestError:
             raise
         except Exception as err:

@@ -226,8 +226,9 @@ def sonar(msg: object, msgtype: str, *, convention: SonarConvention, max_range: 
         n = twtt.size
         ranges = twtt * (msg.ping_info.sound_speed / 2.0)
         valid = _limits(ranges, max_range)
-        if len(msg.flags) == n:
-            valid &= np.frombuffer(bytes(map(_FLAG, msg.flags)), np.uint8) == 0
+        if len(msg.flags) == n:  # rosbags gives DetectionFlag objects, auvpost's fast reader their uint8 values
+            flags = msg.flags if isinstance(msg.flags, np.ndarray) else np.frombuffer(bytes(map(_FLAG, msg.flags)), np.uint8)
+            valid &= flags == 0
         rx = msg.rx_angles
         tx = msg.tx_angles if len(msg.tx_angles) == n else np.zeros(n, np.float32)
         dirs = _beam_directions(tx, rx, convention)

@@ -100,82 +100,111 @@ _FREE, _OCCUPIED, _INNER = 1, 2, 3  # 2-bit child codes of the binary format
 
 
 @numba.njit(cache=True)
-def _morton(keys: np.ndarray) -> np.ndarray:
-    """48-bit codes whose 3-bit digits, from the top, are OctoMap's child indices (x bit 1, y bit 2, z bit 4)."""
-    out = np.zeros(keys.shape[0], np.uint64)
-    for n in range(keys.shape[0]):
-        c = 0
-        for bit in range(_TREE_DEPTH):
-            for axis in range(3):
-                c |= ((keys[n, axis] >> bit) & 1) << (3 * bit + axis)
-        out[n] = c
-    return out
+def _spread3(v: np.uint64) -> np.uint64:
+    """The 16 low bits of v at every third bit (bit i to bit 3i)."""
+    v &= np.uint64(0xFFFF)
+    v = (v | (v << np.uint64(16))) & np.uint64(0x0000FF0000FF)
+    v = (v | (v << np.uint64(8))) & np.uint64(0x00F00F00F00F)
+    v = (v | (v << np.uint64(4))) & np.uint64(0x0C30C30C30C3)
+    v = (v | (v << np.uint64(2))) & np.uint64(0x249249249249)
+    return v
 
 
 @numba.njit(cache=True)
-def _parents(codes: np.ndarray, state: np.ndarray):
-    """One level up: parent codes, their 16-bit child descriptors, and the state each parent takes upwards
-    (a parent of eight leaves of one state collapses into a leaf of that state, as OctoMap prunes)."""
-    n = codes.shape[0]
-    pcodes = np.empty(n, np.uint64)
-    desc = np.zeros(n, np.uint32)
-    count = np.zeros(n, np.int64)
-    m = -1
-    last = np.uint64(0)
-    for i in range(n):
-        p = codes[i] >> np.uint64(3)
-        if m < 0 or p != last:
-            m += 1
-            pcodes[m] = p
-            last = p
-        desc[m] |= np.uint32(state[i]) << np.uint32(2 * (codes[i] & np.uint64(7)))
-        count[m] += 1
-    m += 1
-    up = np.empty(m, np.uint8)
-    for i in range(m):
-        if count[i] == 8 and desc[i] == 0xAAAA:
-            up[i] = _OCCUPIED
-        elif count[i] == 8 and desc[i] == 0x5555:
-            up[i] = _FREE
-        else:
-            up[i] = _INNER
-    return pcodes[:m], desc[:m], up
+def octomap_state(occupied: bool) -> np.uint64:
+    """The 2-bit leaf code of a known voxel."""
+    return np.uint64(_OCCUPIED if occupied else _FREE)
 
 
-def octree_binary(voxel_ijk: np.ndarray, occupied: np.ndarray) -> tuple[bytes, int]:
-    """The data section of an OctoMap binary tree of the known voxels, pruned, and its node count.
+@numba.njit(cache=True)
+def octomap_leaf_code(i: int, j: int, k: int, occupied: bool) -> np.uint64:
+    """A voxel (i, j, k) as a leaf: the 48-bit Morton code of its OctoMap key (3-bit digits from the top are the
+    child indices, x bit 1, y bit 2, z bit 4) shifted up two bits, with its 2-bit state below, so that sorting
+    the codes sorts the leaves depth first."""
+    x, y, z = np.uint64(i + _KEY_OFFSET), np.uint64(j + _KEY_OFFSET), np.uint64(k + _KEY_OFFSET)
+    c = _spread3(x) | (_spread3(y) << np.uint64(1)) | (_spread3(z) << np.uint64(2))
+    return (c << np.uint64(2)) | octomap_state(occupied)
+
+
+@numba.njit(cache=True, nogil=True)
+def _preorder(leaves: np.ndarray):
+    """The tree's nodes depth first, children in index order, in one pass over the sorted leaves (unique codes):
+    each node reserves its two bytes when opened and fills them when closed; a node whose eight children are leaves
+    of one state collapses into a leaf of that state (as OctoMap prunes) and gives its bytes back.
+    Returns (bytes, node count)."""
+    n_leaves = leaves.shape[0]
+    opened = _TREE_DEPTH  # the nodes the pass opens, before pruning: the buffer's size
+    for n in range(1, n_leaves):
+        diff = (leaves[n] ^ leaves[n - 1]) >> np.uint64(2)
+        shared = _TREE_DEPTH - 1
+        while diff >> np.uint64(3 * (_TREE_DEPTH - shared)) != 0:
+            shared -= 1
+        opened += _TREE_DEPTH - 1 - shared
+    out = np.empty(2 * opened, np.uint8)
+    pos = np.zeros(_TREE_DEPTH, np.int64)  # per open node at depth d (0 = root): where its two bytes go
+    desc = np.zeros(_TREE_DEPTH, np.uint32)
+    count = np.zeros(_TREE_DEPTH, np.int64)
+    digit = np.zeros(_TREE_DEPTH, np.int64)  # the child index of the open node at depth d in its parent
+    w = 0
+    leaf_children = 0  # leaf codes in the descriptors written
+    depth = -1  # the deepest open node
+    code = np.uint64(0)
+    for n in range(n_leaves + 1):
+        shared = -1  # the deepest node this leaf shares with the previous one; -1: close all
+        if n < n_leaves:
+            prev = code
+            code = leaves[n] >> np.uint64(2)
+            if n > 0:
+                shared = _TREE_DEPTH - 1
+                while (code ^ prev) >> np.uint64(3 * (_TREE_DEPTH - shared)) != 0:
+                    shared -= 1
+        while depth > shared:
+            d = desc[depth]
+            state = 3
+            if count[depth] == 8 and (d == 0xAAAA or d == 0x5555):
+                state = _OCCUPIED if d == 0xAAAA else _FREE
+                w = pos[depth]
+                leaf_children -= 8
+            else:
+                out[pos[depth]] = d & 0xFF
+                out[pos[depth] + 1] = d >> 8
+            if depth > 0:
+                desc[depth - 1] |= np.uint32(state) << np.uint32(2 * digit[depth])
+                count[depth - 1] += 1
+                if state != 3:
+                    leaf_children += 1
+            depth -= 1
+        if n == n_leaves:
+            break
+        while depth < _TREE_DEPTH - 1:
+            depth += 1
+            pos[depth] = w
+            w += 2
+            desc[depth] = 0
+            count[depth] = 0
+            digit[depth] = (code >> np.uint64(3 * (_TREE_DEPTH - depth))) & np.uint64(7)
+        desc[depth] |= np.uint32(leaves[n] & np.uint64(3)) << np.uint32(2 * (code & np.uint64(7)))
+        count[depth] += 1
+        leaf_children += 1
+    return out[:w], w // 2 + leaf_children
+
+
+def octree_binary(leaves: np.ndarray) -> tuple[bytes, int]:
+    """The data section of an OctoMap binary tree of the known voxels (sorted, unique octomap_leaf_code values),
+    pruned, and its node count.
 
     Every node is two bytes of 2-bit child codes, child i in bits 2i (low) and 2i+1 (high): low only = free leaf,
     high only = occupied leaf, both = inner node, none = unknown; nodes are written depth first with children
     in index order, as OcTree::writeBinaryData does.
     """
-    keys = np.ascontiguousarray(np.asarray(voxel_ijk, np.int64) + _KEY_OFFSET)
-    codes = _morton(keys)
-    order = np.argsort(codes, kind="stable")
-    codes = codes[order]
-    state = np.where(np.asarray(occupied)[order], _OCCUPIED, _FREE).astype(np.uint8)
-    ext, depth, descs = [], [], []
-    for up in range(_TREE_DEPTH):  # parents at tree depth 15 - up
-        pcodes, desc, state = _parents(codes, state)
-        inner = state == _INNER
-        ext.append(pcodes[inner] << np.uint64(3 * (up + 1)))
-        depth.append(np.full(int(inner.sum()), _TREE_DEPTH - 1 - up))
-        descs.append(desc[inner])
-        codes = pcodes
-    # depth-first pre-order = sort by the code extended to full depth, parents (shallower) first
-    ext, depth, descs = np.concatenate(ext), np.concatenate(depth), np.concatenate(descs)
-    d = descs[np.lexsort((depth, ext))]
-    out = np.empty(2 * len(d), np.uint8)
-    out[0::2] = d & 0xFF  # children 0–3
-    out[1::2] = d >> 8  # children 4–7
-    pairs = (d[:, None] >> (2 * np.arange(8, dtype=np.uint32))) & 3
-    n_leaves = int(np.count_nonzero((pairs == _FREE) | (pairs == _OCCUPIED)))
-    return out.tobytes(), len(d) + n_leaves
+    data, size = _preorder(np.ascontiguousarray(leaves, np.uint64))
+    return data.tobytes(), int(size)
 
 
-def write_octomap_bt(path: Path, voxel_ijk: np.ndarray, occupied: np.ndarray, resolution: float) -> None:
-    """An OctoMap .bt file (occupied / free state per voxel) that OctoMap's own tools load."""
-    data, size = octree_binary(voxel_ijk, occupied)
+def write_octomap_bt(path: Path, leaves: np.ndarray, resolution: float) -> None:
+    """An OctoMap .bt file (occupied / free state per voxel: sorted octomap_leaf_code values) that OctoMap's own
+    tools load."""
+    data, size = octree_binary(leaves)
     header = f"# Octomap OcTree binary file\nid OcTree\nsize {size}\nres {resolution}\ndata\n"
     with atomic_path(path) as tmp:
         tmp.write_bytes(header.encode() + data)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import resource
 import time
+from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +25,7 @@ from auvpost.progress import progress
 
 STEP = "map"
 PINGS_PER_BATCH = 32
+BATCHES_IN_FLIGHT = 4
 MAX_VOXELS_PER_RAY = 5000  # beyond, the map's memory would follow the water column, not the seabed
 TYPICAL_BEAM_WIDTH_DEG = 1.0  # an MBES beam: its footprint at the returns' range is the finest useful voxel
 
@@ -46,16 +49,28 @@ def build_voxel_map(log, config: Config) -> tuple[VoxelMap, SoundingGrid, RaySta
     vm = VoxelMap(mc.resolution, SensorModel.from_probabilities(mc.p_hit, mc.p_miss, mc.clamp_min, mc.clamp_max))
     soundings = SoundingGrid(mc.resolution)
     stats = RayStats()
-    poses, frame = log_poses(log, mc)
-    track = poses.track
-    with progress("mapping pings", total=sonar_pings(log)) as advance:
-        for pings, rays in dive_rays(log, mc, stats, poses, batch_size=PINGS_PER_BATCH):
-            if len(rays.hits) and vm.rays == 0:
-                _check_ray_lengths(rays, vm.resolution)
-            if len(rays.hits):
-                vm.integrate(rays.origins, rays.ends, rays.hits, rays.scan_starts)
-                soundings.add(rays)
-            advance(pings)
+    # one worker integrates the batches in order while this thread reads, decodes and grids the next ones (the
+    # map's kernel runs without the GIL); at most BATCHES_IN_FLIGHT wait, so memory does not follow the dive's
+    # length. The worker first loads the kernel from numba's cache while the navigation is read.
+    pending: deque[Future] = deque()
+    checked = False
+    with ThreadPoolExecutor(1) as worker:
+        pending.append(worker.submit(vm.load_kernels))
+        poses, frame = log_poses(log, mc)
+        track = poses.track
+        with progress("mapping pings", total=sonar_pings(log)) as advance:
+            for pings, rays in dive_rays(log, mc, stats, poses, batch_size=PINGS_PER_BATCH):
+                if len(rays.hits) and not checked:
+                    _check_ray_lengths(rays, vm.resolution)
+                    checked = True
+                if len(rays.hits):
+                    pending.append(worker.submit(vm.integrate, rays.origins, rays.ends, rays.hits, rays.scan_starts))
+                    soundings.add(rays)
+                while len(pending) > BATCHES_IN_FLIGHT or (pending and pending[0].done()):
+                    pending.popleft().result()
+                advance(pings)
+        while pending:
+            pending.popleft().result()
     if stats.hits == 0:
         raise MappingError(f"no usable sonar returns in {log.path} ({stats.beams} beams, {stats.invalid} invalid, "
                            f"{stats.no_navigation} without navigation)", hint="check the sonar topic, max_range and navigation")
@@ -82,45 +97,49 @@ def run(dive: DiveInput, workspace: Workspace, config: Config, *, force: bool = 
             georef = log.georef
         t_integrate = time.perf_counter() - t0
         mc = config.map
-        ijk, lo = vm.known_voxels()
-        occupied = lo > logodds(mc.occupied_threshold)
-        spacing = soundings.spacing()
-        radius = mc.fill_radius if mc.fill_radius is not None else max(spacing, vm.resolution * np.sqrt(2))
-        elevation, coverage = gridded_elevation(soundings, radius)
-        info = information_map(elevation, sigma)
-        detections = detect_objects(elevation, info, mc)
-        match_detections(detections, objects)
-        save_map(out / "voxels.npz", vm, frame=frame)
-        centers = vm.centers(ijk[occupied])
-        write_ply_points(out / "occupied.ply", centers, {"probability": 1.0 / (1.0 + np.exp(-lo[occupied]))})
-        write_octomap_bt(out / "map.bt", ijk, occupied, vm.resolution)
-        geo = dict(x0=elevation.x0, y0=elevation.y0, resolution=elevation.resolution, frame=frame)
-        if georef is not None:
-            geo.update(crs=georef.crs, origin=tuple(georef.origin))
-        write_geotiff(out / "elevation.tif", elevation.values, description="elevation (m, ENU z)", **geo)
-        write_geotiff(out / "coverage.tif", coverage, description="0 no sounding, 1 sounded, 2 interpolated", **geo)
-        write_geotiff(out / "information.tif", info.values, description="information I = B * G", **geo)
-        boxes = [d.pixel_box for d in detections]
-        names = [d.matched_object or d.id for d in detections]
-        write_png_preview(out / "elevation.png", elevation.values, boxes=boxes, labels=names,
-                          shade=hillshade(elevation.values, elevation.resolution))
-        write_png_preview(out / "information.png", info.values, boxes=boxes, labels=names)
-        dets = [d.as_dict() for d in detections]
-        if georef is not None:  # each detection also in the projected CRS and in WGS 84
-            for d in dets:
-                e, n = georef.origin[0] + d["centroid"][0], georef.origin[1] + d["centroid"][1]
-                lon, lat = georef.to_geographic(e, n)
-                d["centroid_projected"] = [round(float(e), 3), round(float(n), 3)]
-                d["centroid_lonlat"] = [round(float(lon), 8), round(float(lat), 8)]
-        write_json(out / "detections.json", {"frame": frame, "detections": dets})
+        # the files are written beside the grids' computation (their encoders run without the GIL)
+        with ThreadPoolExecutor(2) as writer:
+            threshold = logodds(mc.occupied_threshold)
+            files = [writer.submit(save_map, out / "voxels.npz", vm, frame=frame),
+                     writer.submit(lambda: write_octomap_bt(out / "map.bt", vm.octree_leaves(threshold), vm.resolution))]
+            occupied_ijk, occupied_lo = vm.occupied_voxels(threshold)
+            spacing = soundings.spacing()
+            radius = mc.fill_radius if mc.fill_radius is not None else max(spacing, vm.resolution * np.sqrt(2))
+            elevation, coverage = gridded_elevation(soundings, radius)
+            info = information_map(elevation, sigma)
+            detections = detect_objects(elevation, info, mc)
+            match_detections(detections, objects)
+            write_ply_points(out / "occupied.ply", vm.centers(occupied_ijk), {"probability": 1.0 / (1.0 + np.exp(-occupied_lo))})
+            geo = dict(x0=elevation.x0, y0=elevation.y0, resolution=elevation.resolution, frame=frame)
+            if georef is not None:
+                geo.update(crs=georef.crs, origin=tuple(georef.origin))
+            for name, grid, description in (("elevation", elevation.values, "elevation (m, ENU z)"),
+                                            ("coverage", coverage, "0 no sounding, 1 sounded, 2 interpolated"),
+                                            ("information", info.values, "information I = B * G")):
+                files.append(writer.submit(write_geotiff, out / f"{name}.tif", grid, description=description, **geo))
+            boxes = [d.pixel_box for d in detections]
+            names = [d.matched_object or d.id for d in detections]
+            write_png_preview(out / "elevation.png", elevation.values, boxes=boxes, labels=names,
+                              shade=hillshade(elevation.values, elevation.resolution))
+            write_png_preview(out / "information.png", info.values, boxes=boxes, labels=names)
+            dets = [d.as_dict() for d in detections]
+            if georef is not None:  # each detection also in the projected CRS and in WGS 84
+                for d in dets:
+                    e, n = georef.origin[0] + d["centroid"][0], georef.origin[1] + d["centroid"][1]
+                    lon, lat = georef.to_geographic(e, n)
+                    d["centroid_projected"] = [round(float(e), 3), round(float(n), 3)]
+                    d["centroid_lonlat"] = [round(float(lon), 8), round(float(lat), 8)]
+            write_json(out / "detections.json", {"frame": frame, "detections": dets})
+            for f in files:  # a failed write raises here
+                f.result()
         seconds = time.perf_counter() - t0
         write_json(out / "summary.json", {
             "frame": frame, "georef": georef.as_dict() if georef is not None else None,
             "resolution": vm.resolution, "rays_integrated": int(vm.rays), "pings": stats.pings,
             "beams": stats.beams, "beams_hit": stats.hits, "beams_cleared": stats.cleared,
             "beams_invalid": stats.invalid, "beams_beyond_max_range": stats.beyond_max_range,
-            "beams_without_navigation": stats.no_navigation, "voxels_occupied": int(occupied.sum()),
-            "voxels_free": int((~occupied).sum()), "blocks": vm.block_count, "map_memory_mb": round(vm.nbytes / 2**20, 1),
+            "beams_without_navigation": stats.no_navigation, "voxels_occupied": len(occupied_ijk),
+            "voxels_free": vm.known_count - len(occupied_ijk), "blocks": vm.block_count, "map_memory_mb": round(vm.nbytes / 2**20, 1),
             "nav_sigma_m": round(sigma, 4), "seconds": round(seconds, 3), "seconds_integration": round(t_integrate, 3),
             "rays_per_second": round(vm.rays / max(t_integrate, 1e-9), 1),
             "peak_memory_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),

@@ -55,7 +55,8 @@ class PoseSource:
         pos, quat, ok = self.track.interpolate(t, policy=GapPolicy.SKIP)
         r_wb = quat_to_matrix(np.where(ok[:, None], quat, [0, 0, 0, 1.0]))
         r_bs, t_bs = self.body_from_sensor[:3, :3], self.body_from_sensor[:3, 3]
-        return r_wb @ r_bs, pos + r_wb @ t_bs, ok
+        rows = r_wb.reshape(-1, 3)  # one matrix product for all (a stacked matmul per pose is several times slower)
+        return (rows @ r_bs).reshape(-1, 3, 3), pos + (rows @ t_bs).reshape(-1, 3), ok
 
 
 def across_aperture(ping: SonarPing, elevations: np.ndarray) -> SonarPing:
@@ -86,45 +87,45 @@ def aperture_elevations(config: MapConfig, ping: SonarPing) -> np.ndarray | None
 
 
 def ping_rays(pings: list[SonarPing], poses: PoseSource, config: MapConfig, stats: RayStats) -> RayBatch:
-    """Rays of a batch of pings; every beam uses the pose at stamp + its time offset. Beams from intensity
-    profiles are placed across their vertical aperture as config.aperture says."""
-    origins, ends, hits, starts = [], [], [], [0]
+    """Rays of a batch of pings; every beam uses the pose at stamp + its time offset (one pose lookup for the whole
+    batch). Beams from intensity profiles are placed across their vertical aperture as config.aperture says."""
+    if not pings:
+        return RayBatch(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, bool), np.zeros(1, np.int64))
+    placed = []
     for ping in pings:
-        stats.pings += 1
-        stats.beams += ping.beam_count
         elevations = aperture_elevations(config, ping)
-        if elevations is not None:
-            ping = across_aperture(ping, elevations)
-        stats.first_t = min(stats.first_t, ping.t)
-        stats.last_t = max(stats.last_t, ping.t)
-        r = ping.ranges
-        limit = config.max_range if config.max_range is not None else ping.max_range
-        nothing = np.isposinf(r)  # a profile with no return: the beam saw nothing out to its range
-        with np.errstate(invalid="ignore"):
-            beyond = (ping.valid & (r > limit)) | nothing
-        hit = ping.valid & ~beyond
-        clear = beyond if config.clear_beyond_max_range else np.zeros_like(beyond)
-        use = hit | clear
-        stats.beyond_max_range += int(beyond.sum())
-        stats.invalid += int((~ping.valid & ~nothing).sum())
-        if not use.any():
-            starts.append(starts[-1])
-            continue
-        t = ping.t + ping.time_offsets[use]
-        rot, org, ok = poses.at(t)
-        stats.no_navigation += int((~ok).sum())
-        dist = np.where(hit[use], r[use], min(limit, ping.max_range))[ok]
-        d_world = np.einsum("nij,nj->ni", rot[ok], ping.directions[use][ok])
-        origins.append(org[ok])
-        ends.append(org[ok] + d_world * dist[:, None])
-        h = hit[use][ok]
-        hits.append(h)
-        stats.hits += int(h.sum())
-        stats.cleared += int((~h).sum())
-        starts.append(starts[-1] + int(ok.sum()))
-    if origins:
-        return RayBatch(np.concatenate(origins), np.concatenate(ends), np.concatenate(hits), np.array(starts))
-    return RayBatch(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, bool), np.array(starts))
+        placed.append(ping if elevations is None else across_aperture(ping, elevations))
+    stats.pings += len(pings)
+    stats.beams += sum(p.beam_count for p in pings)
+    stats.first_t = min(stats.first_t, min(p.t for p in pings))
+    stats.last_t = max(stats.last_t, max(p.t for p in pings))
+    counts = np.array([p.beam_count for p in placed])
+    per_beam = lambda values: np.repeat(np.asarray(values, float), counts)  # noqa: E731
+    max_range = per_beam([p.max_range for p in placed])
+    limit = max_range if config.max_range is None else np.full(len(max_range), float(config.max_range))
+    r = np.concatenate([p.ranges for p in placed])
+    valid = np.concatenate([p.valid for p in placed])
+    nothing = np.isposinf(r)  # a profile with no return: the beam saw nothing out to its range
+    with np.errstate(invalid="ignore"):
+        beyond = (valid & (r > limit)) | nothing
+    hit = valid & ~beyond
+    use = (hit | beyond) if config.clear_beyond_max_range else hit
+    stats.beyond_max_range += int(beyond.sum())
+    stats.invalid += int((~valid & ~nothing).sum())
+    t = (per_beam([p.t for p in placed]) + np.concatenate([p.time_offsets for p in placed]))[use]
+    rot, org, ok = poses.at(t)
+    stats.no_navigation += int((~ok).sum())
+    sel = np.flatnonzero(use)[ok]
+    hit_ok = hit[sel]
+    stats.hits += int(hit_ok.sum())
+    stats.cleared += int((~hit_ok).sum())
+    dist = np.where(hit_ok, r[sel], np.minimum(limit[sel], max_range[sel]))
+    d = np.concatenate([p.directions for p in placed])[sel]
+    org = org[ok]
+    ends = org + np.einsum("nij,nj->ni", rot[ok], d) * dist[:, None]
+    ping_of = np.repeat(np.arange(len(placed)), counts)[sel]
+    starts = np.concatenate([[0], np.cumsum(np.bincount(ping_of, minlength=len(placed)))])
+    return RayBatch(org, ends, hit_ok, starts)
 
 
 def sonar_poses(log, config: MapConfig, *, track: NavTrack | None, body_frame: str) -> tuple[PoseSource, str]:

@@ -18,8 +18,7 @@ def save_map(path: Path, vm: VoxelMap, *, frame: str) -> None:
     """Blocks of 16³ voxels: block_keys (B, 3) int64 block indices (voxel index = key · 16 + local), logodds
     (B, 16, 16, 16) float32 indexed [x, y, z], NaN where unknown; the voxel (i, j, k) spans
     [i·res, (i+1)·res) × … in the world frame `frame` (ENU, m)."""
-    keys, lo, known = vm.blocks()
-    lo = np.where(known, lo, np.nan).astype(np.float32)
+    keys, lo = vm.blocks()
     m = vm.model
     arrays = {"format": np.array(FORMAT), "resolution": np.array(vm.resolution), "frame": np.array(frame),
               "origin": np.zeros(3), "block_size": np.array(BLOCK), "block_keys": keys, "logodds": lo,
@@ -28,6 +27,7 @@ def save_map(path: Path, vm: VoxelMap, *, frame: str) -> None:
         for name, arr in arrays.items():  # np.savez, but with fixed entry dates: the same map gives the same bytes
             info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
             info.compress_type = zipfile.ZIP_DEFLATED
+            info._compresslevel = 1  # deflate's fastest (4x its default, a file 1.8x larger); public from Python 3.13
             with zf.open(info, "w") as fh:
                 np.lib.format.write_array(fh, np.asanyarray(arr), allow_pickle=False)
 
@@ -39,10 +39,8 @@ def load_map(path: Path) -> tuple[VoxelMap, str]:
             if str(z["format"]) != FORMAT:
                 raise MappingError(f"{path} is not an auvpost voxel map ({z['format']})")
             hit, miss, lo_, hi = z["sensor_model"]
-            lo = z["logodds"]
-            known = np.isfinite(lo)
             vm = VoxelMap.from_blocks(float(z["resolution"]), SensorModel(hit, miss, lo_, hi), z["block_keys"],
-                                      np.nan_to_num(lo), known)
+                                      z["logodds"])
             return vm, str(z["frame"])
     except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as err:
         raise MappingError(f"cannot read voxel map {path}: {err}", hint="rebuild it with `auvpost map --force`") from None

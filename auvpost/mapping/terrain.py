@@ -5,8 +5,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
+import numba
 import numpy as np
-from scipy import ndimage, signal
+from scipy import ndimage
 
 from auvpost.io.objects import ObjectModel
 from auvpost.mapping.config import MapConfig
@@ -48,32 +50,27 @@ class SoundingGrid:
 
     def add(self, rays: RayBatch) -> None:
         """The hits of a batch of rays; per ping (rays.scan_starts) the spacing of its returns."""
-        for a, b in zip(rays.scan_starts[:-1], rays.scan_starts[1:]):
-            ends = rays.ends[a:b][rays.hits[a:b]]
-            if len(ends) == 0:
-                continue
-            if len(ends) > 1:
-                gaps = np.hypot(*np.diff(ends[:, :2], axis=0).T)
-                self._histogram(self.across, np.percentile(gaps, 95))  # the swath's edge, a dropped beam
-            centre = np.median(ends[:, :2], axis=0)
+        across, centres = _ping_spacings(rays.ends, rays.hits, np.asarray(rays.scan_starts, np.int64))
+        self._histogram(self.across, across[np.isfinite(across)])
+        centres = centres[np.isfinite(centres[:, 0])]
+        if len(centres):
             if self._last_centre is not None:
-                self._histogram(self.along, float(np.hypot(*(centre - self._last_centre))))
-            self._last_centre = centre
+                centres = np.vstack([self._last_centre, centres])
+            self._histogram(self.along, np.hypot(*np.diff(centres, axis=0).T))
+            self._last_centre = centres[-1]
         points = rays.ends[rays.hits]
         if len(points) == 0:
             return
         cols = np.floor(points[:, 0] / self.resolution).astype(np.int64)
         rows = np.floor(points[:, 1] / self.resolution).astype(np.int64)
         self._cover(cols.min(), cols.max(), rows.min(), rows.max())
-        shape = self.count.shape
-        flat = np.ravel_multi_index((rows - self.row0, cols - self.col0), shape)
-        size = shape[0] * shape[1]
-        self.count += np.bincount(flat, minlength=size).reshape(shape)
-        self.total += np.bincount(flat, points[:, 2], minlength=size).reshape(shape)
+        flat = np.ravel_multi_index((rows - self.row0, cols - self.col0), self.count.shape)
+        np.add.at(self.count.reshape(-1), flat, 1)  # the batch's cells only, not the whole grid
+        np.add.at(self.total.reshape(-1), flat, points[:, 2])
 
     @staticmethod
-    def _histogram(hist: np.ndarray, value: float) -> None:
-        hist[min(int(value / SPACING_BIN), SPACING_BINS - 1)] += 1
+    def _histogram(hist: np.ndarray, values: np.ndarray) -> None:
+        np.add.at(hist, np.minimum((values / SPACING_BIN).astype(np.int64), SPACING_BINS - 1), 1)
 
     def _cover(self, c0: int, c1: int, r0: int, r1: int) -> None:
         """Grow the arrays (by GROW cells at a time) to hold cells c0..c1 × r0..r1."""
@@ -92,6 +89,24 @@ class SoundingGrid:
     def spacing(self) -> float:
         """The soundings' spacing (m): the larger of the medians across and along track (0 without data)."""
         return max(_histogram_median(self.across), _histogram_median(self.along))
+
+
+@numba.njit(cache=True, nogil=True)
+def _ping_spacings(ends: np.ndarray, hits: np.ndarray, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per ping, the 95th percentile of the horizontal gaps between its consecutive returns (the swath's edge, a
+    dropped beam; NaN with fewer than two) and the median of their horizontal positions (NaN without returns)."""
+    n = starts.shape[0] - 1
+    across = np.full(n, np.nan)
+    centres = np.full((n, 2), np.nan)
+    for s in range(n):
+        idx = np.flatnonzero(hits[starts[s]:starts[s + 1]]) + starts[s]
+        if idx.shape[0] == 0:
+            continue
+        x, y = ends[idx, 0], ends[idx, 1]
+        if idx.shape[0] > 1:
+            across[s] = np.percentile(np.hypot(x[1:] - x[:-1], y[1:] - y[:-1]), 95)
+        centres[s, 0], centres[s, 1] = np.median(x), np.median(y)
+    return across, centres
 
 
 def _histogram_median(hist: np.ndarray) -> float:
@@ -124,8 +139,9 @@ def gridded_elevation(soundings: SoundingGrid, radius: float) -> tuple[Grid, np.
         dy, dx = np.mgrid[-reach:reach + 1, -reach:reach + 1]
         d = np.hypot(dx, dy)
         kernel = np.where((d > 0) & (d <= radius / res), 1.0 / np.maximum(d, 1.0) ** 2, 0.0)
-        weight = signal.oaconvolve(sounded.astype(float), kernel, mode="same")
-        weighted = signal.oaconvolve(mean, kernel, mode="same")
+        # the kernel is symmetric, so OpenCV's correlation is the convolution (zeros beyond the grid)
+        weight = cv2.filter2D(sounded.astype(float), -1, kernel, borderType=cv2.BORDER_CONSTANT)
+        weighted = cv2.filter2D(mean, -1, kernel, borderType=cv2.BORDER_CONSTANT)
         near = ndimage.distance_transform_edt(~sounded) * res <= radius
         fill = ~sounded & near & (weight > 1e-9)
         values[fill] = weighted[fill] / weight[fill]

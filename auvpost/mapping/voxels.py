@@ -21,6 +21,7 @@ from llvmlite import ir
 from numba.core import cgutils
 from numba.extending import intrinsic
 
+from auvpost.io.exports import octomap_leaf_code, octomap_state
 from auvpost.mapping.errors import MappingError
 
 BLOCK_BITS = 4
@@ -138,6 +139,11 @@ _LOCAL_XYZ = np.stack(np.unravel_index(np.arange(BLOCK_VOXELS), (BLOCK,) * 3), a
 
 
 LO_SCALE = 2048.0  # fixed-point steps per unit of log-odds
+
+
+def _fixed_floor(threshold: float) -> int:
+    """The largest fixed-point log-odds not above threshold: q / LO_SCALE > threshold ⇔ q > this."""
+    return int(np.floor(threshold * LO_SCALE))
 SCAN_IDS = 65535  # scan ids run 1 … SCAN_IDS, then every stamp is aged to 1 and ids restart at 2
 
 
@@ -218,7 +224,7 @@ def _advance(a: int, b: int, k: int, left, voxel, gx, gy, gz, tx, ty, tz, dx, dy
         voxel[j] = voxel[j] + (gx[j] if on_x else 0) + (gy[j] if on_y else 0) + (gz[j] if on_z else 0)  # (vectorizes)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _integrate(origins, ends, hits, scan_starts, first_scan, scan_id0, inv_res, l_hit, l_miss, lo, hi,
                keys, vals, block_keys, cells, state) -> int:
     """Apply scans first_scan.. (rays scan_starts[s]:scan_starts[s+1]); returns the scan it stopped at.
@@ -364,6 +370,11 @@ class VoxelMap:
         return int(self._n[0])
 
     @property
+    def known_count(self) -> int:
+        """Voxels any beam observed (a cell word with a scan id)."""
+        return int(np.count_nonzero(self.cells[:self.block_count] >= (1 << 16)))
+
+    @property
     def nbytes(self) -> int:
         """Memory in use: the blocks allocated so far (the pool's untouched reserve takes none) and the tables."""
         n = self.block_count
@@ -378,6 +389,14 @@ class VoxelMap:
         cells[:n] = self.cells[:n]
         self.block_keys, self.cells = keys, cells
         self._keys, self._vals = _rehash(self.block_keys, n, _table_size(cap))
+
+    def load_kernels(self) -> None:
+        """Load the integration kernel from numba's cache (a fresh process's first call pays it, about 0.3 s), by
+        calling it on no scans: ahead of the data, on a thread that would otherwise wait."""
+        q = (0, 0, 0, 0)
+        _integrate(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.bool_), np.zeros(1, np.int64), 0,
+                   self._scan_id + 1, 1.0 / self.resolution, *q, self._keys, self._vals, self.block_keys, self.cells,
+                   self._n)
 
     def integrate(self, origins: np.ndarray, ends: np.ndarray, hits: np.ndarray, scan_starts: np.ndarray) -> None:
         """Rays origins[i] → ends[i] (world, m); hits[i]: the end holds a return (else the whole ray clears).
@@ -413,17 +432,23 @@ class VoxelMap:
         self.scans += n_scans
         self.rays += int(scan_starts[-1] - scan_starts[0])
 
-    def blocks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(block coordinates (B, 3), log-odds (B, 16, 16, 16) float32 indexed [x, y, z], observed mask)."""
+    def blocks(self) -> tuple[np.ndarray, np.ndarray]:
+        """(block coordinates (B, 3), log-odds (B, 16, 16, 16) float32 indexed [x, y, z], NaN where unobserved)."""
         n = self.block_count
-        words = self.cells[:n]
-        shape = (n, BLOCK, BLOCK, BLOCK)
-        lo = (words & 0xFFFF).astype(np.uint16).view(np.int16).astype(np.float32) / np.float32(LO_SCALE)
-        return self.block_keys[:n].copy(), lo.reshape(shape), (words >> 16 != 0).reshape(shape)
+        return self.block_keys[:n].copy(), _block_logodds(self.cells, n).reshape(n, BLOCK, BLOCK, BLOCK)
 
     def known_voxels(self) -> tuple[np.ndarray, np.ndarray]:
         """(ijk (N, 3) int64 voxel indices, log-odds (N,) float32) of every voxel any beam observed."""
-        return _known(self.block_keys, self.cells, self.block_count, _LOCAL_XYZ)
+        return _known(self.block_keys, self.cells, self.block_count, _LOCAL_XYZ, -(1 << 16))
+
+    def occupied_voxels(self, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+        """known_voxels restricted to those with log-odds above threshold (without listing every known voxel)."""
+        return _known(self.block_keys, self.cells, self.block_count, _LOCAL_XYZ, _fixed_floor(threshold))
+
+    def octree_leaves(self, threshold: float) -> np.ndarray:
+        """Every known voxel as a sorted OctoMap leaf code (io.exports.octomap_leaf_code), occupied where its
+        log-odds exceed threshold: what write_octomap_bt takes."""
+        return _octree_leaves(self.block_keys, self.cells, self.block_count, _LOCAL_XYZ, _fixed_floor(threshold))
 
     def centers(self, ijk: np.ndarray) -> np.ndarray:
         return (np.asarray(ijk) + 0.5) * self.resolution
@@ -434,14 +459,15 @@ class VoxelMap:
         return _lookup(ijk, self._keys, self._vals, self.cells)
 
     @classmethod
-    def from_blocks(cls, resolution: float, model: SensorModel, block_keys: np.ndarray, logodds: np.ndarray,
-                    known: np.ndarray) -> VoxelMap:
-        """Rebuild a map from saved blocks (the inverse of ``blocks``)."""
+    def from_blocks(cls, resolution: float, model: SensorModel, block_keys: np.ndarray, logodds: np.ndarray) -> VoxelMap:
+        """Rebuild a map from saved blocks (the inverse of ``blocks``: NaN log-odds = unobserved)."""
         n = len(block_keys)
         vm = cls(resolution, model, initial_blocks=max(8, n))
         vm.block_keys[:n] = block_keys
-        q = np.round(np.asarray(logodds, np.float64).reshape(n, -1) * LO_SCALE).astype(np.int64) & 0xFFFF
-        vm.cells[:n] = np.where(known.reshape(n, -1), (1 << 16) | q, 0).astype(np.uint32)
+        lo = np.asarray(logodds, np.float64).reshape(n, -1)
+        known = np.isfinite(lo)
+        q = np.round(np.where(known, lo, 0.0) * LO_SCALE).astype(np.int64) & 0xFFFF
+        vm.cells[:n] = np.where(known, (1 << 16) | q, 0).astype(np.uint32)
         vm._n[0] = n
         vm._keys, vm._vals = _rehash(vm.block_keys, n, vm._keys.shape[0])
         vm.scans = 1
@@ -455,11 +481,9 @@ class VoxelMap:
         keys, inv = np.unique(ijk >> BLOCK_BITS, axis=0, return_inverse=True)
         inv = inv.ravel()
         local = ijk - keys[inv] * BLOCK
-        blocks = np.zeros((len(keys), BLOCK, BLOCK, BLOCK), np.float32)
-        known = np.zeros(blocks.shape, bool)
+        blocks = np.full((len(keys), BLOCK, BLOCK, BLOCK), np.nan, np.float32)
         blocks[inv, local[:, 0], local[:, 1], local[:, 2]] = lo
-        known[inv, local[:, 0], local[:, 1], local[:, 2]] = True
-        return cls.from_blocks(resolution, model, keys, blocks, known)
+        return cls.from_blocks(resolution, model, keys, blocks)
 
     def coarsened(self, resolution: float) -> VoxelMap:
         """The map at a coarser resolution: a coarse voxel takes the highest log-odds of the fine voxels in it (one
@@ -494,12 +518,14 @@ def _lookup(ijk, keys, vals, cells):
     return out
 
 
-@numba.njit(cache=True)
-def _known(block_keys, cells, n, local_xyz):
+@numba.njit(cache=True, nogil=True)
+def _known(block_keys, cells, n, local_xyz, above):
+    """The observed voxels whose fixed-point log-odds exceed `above`: (ijk, log-odds)."""
     count = 0
     for b in range(n):
         for i in range(BLOCK_VOXELS):
-            if (cells[b, i] >> 16) != 0:
+            w = cells[b, i]
+            if (w >> 16) != 0 and _q(w) > above:
                 count += 1
     ijk = np.empty((count, 3), np.int64)
     lo = np.empty(count, np.float32)
@@ -507,12 +533,52 @@ def _known(block_keys, cells, n, local_xyz):
     for b in range(n):
         for i in range(BLOCK_VOXELS):
             w = cells[b, i]
-            if (w >> 16) != 0:
+            if (w >> 16) != 0 and _q(w) > above:
                 for a in range(3):
                     ijk[c, a] = block_keys[b, a] * BLOCK + local_xyz[i, a]
                 lo[c] = _q(w) / LO_SCALE
                 c += 1
     return ijk, lo
+
+
+@numba.njit(cache=True, nogil=True)
+def _block_logodds(cells, n):
+    """(n, BLOCK_VOXELS) float32 log-odds of the first n blocks, NaN where unobserved."""
+    out = np.empty((n, BLOCK_VOXELS), np.float32)
+    for b in range(n):
+        for i in range(BLOCK_VOXELS):
+            w = cells[b, i]
+            out[b, i] = _q(w) / LO_SCALE if (w >> 16) != 0 else np.nan
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _octree_leaves(block_keys, cells, n, local_xyz, occupied_above):
+    """octree_leaves' kernel: blocks in the order of their Morton codes, each block's voxels in local Morton order,
+    so that the leaves come out sorted without a sort (a block is the subtree of 4 levels under its code)."""
+    block_codes = np.empty(n, np.uint64)
+    for b in range(n):
+        block_codes[b] = octomap_leaf_code(block_keys[b, 0] * BLOCK, block_keys[b, 1] * BLOCK,
+                                           block_keys[b, 2] * BLOCK, False) >> np.uint64(2)
+    local_codes = np.empty(BLOCK_VOXELS, np.uint64)
+    for i in range(BLOCK_VOXELS):
+        local_codes[i] = octomap_leaf_code(local_xyz[i, 0], local_xyz[i, 1], local_xyz[i, 2], False) >> np.uint64(2)
+        local_codes[i] -= octomap_leaf_code(0, 0, 0, False) >> np.uint64(2)
+    local_order = np.argsort(local_codes)
+    count = 0
+    for b in range(n):
+        for i in range(BLOCK_VOXELS):
+            if (cells[b, i] >> 16) != 0:
+                count += 1
+    out = np.empty(count, np.uint64)
+    c = 0
+    for b in np.argsort(block_codes):
+        for i in local_order:
+            w = cells[b, i]
+            if (w >> 16) != 0:
+                out[c] = ((block_codes[b] | local_codes[i]) << np.uint64(2)) | octomap_state(_q(w) > occupied_above)
+                c += 1
+    return out
 
 
 @numba.njit(cache=True)

@@ -172,3 +172,49 @@ def test_topic_override_and_unknown_override(tmp_path):
     with pytest.raises(IngestError, match="not in the log"):
         with DiveLog(path, options=ReadOptions(topics=TopicSelection(sonar="/nope"))):
             pass
+
+
+def test_the_fast_readers_give_what_rosbags_gives(tmp_path):
+    from rosbags.typesys import get_types_from_msg
+
+    from auvpost.io.msgs import build_typestore, fast_reader
+
+    path = tmp_path / LogFormat.MCAP.log_name()
+    truth = _write(path, LogFormat.MCAP, np.random.default_rng(2))
+    fields = ("two_way_travel_times", "tx_delays", "intensities", "tx_angles", "rx_angles")
+    with DiveLog(path) as log:
+        store = log.reader.typestore
+        for topic in ("/mbes/detections", "/mbes/old"):
+            msgtype = log.msgtype(topic)
+            fast = fast_reader(store, msgtype)
+            assert fast is not None
+            raws = [raw for _, _, raw in log.raw_messages([topic])]
+            assert len(raws) == len(truth["pings"])
+            for raw in raws:
+                a, b = store.deserialize_cdr(raw, msgtype), fast(raw)
+                assert (b.header.frame_id, b.header.stamp.sec, b.header.stamp.nanosec) == \
+                    (a.header.frame_id, a.header.stamp.sec, a.header.stamp.nanosec)
+                assert (b.ping_info.frequency, b.ping_info.sound_speed) == (a.ping_info.frequency, a.ping_info.sound_speed)
+                np.testing.assert_array_equal(b.flags, [f.flag for f in a.flags])
+                assert b.flags[3] != 0  # the invalid beam's flag came through
+                for name in fields:
+                    np.testing.assert_array_equal(getattr(b, name), getattr(a, name))
+        raws = [raw for _, _, raw in log.raw_messages(["/nav/0"])]
+        assert log.msgtype("/nav/0") == "nav_msgs/msg/Odometry" and raws
+        fast = fast_reader(store, "nav_msgs/msg/Odometry")
+        for raw in raws:
+            a, b = store.deserialize_cdr(raw, "nav_msgs/msg/Odometry"), fast(raw)
+            assert (b.header.frame_id, b.child_frame_id, b.header.stamp.nanosec) == \
+                (a.header.frame_id, a.child_frame_id, a.header.stamp.nanosec)
+            for part in ("position", "orientation"):
+                pa, pb = getattr(a.pose.pose, part), getattr(b.pose.pose, part)
+                assert [getattr(pb, c, 0.0) for c in "xyzw"] == [getattr(pa, c, 0.0) for c in "xyzw"]
+            np.testing.assert_array_equal(b.pose.covariance, a.pose.covariance)
+            np.testing.assert_array_equal(b.twist.covariance, a.twist.covariance)
+            assert (b.twist.twist.linear.x, b.twist.twist.angular.z) == (a.twist.twist.linear.x, a.twist.twist.angular.z)
+    # a log defining the type otherwise (here an extra field) keeps rosbags' reader
+    other = build_typestore(ros1=False, extra=get_types_from_msg(
+        "std_msgs/Header header\nmarine_acoustic_msgs/PingInfo ping_info\nmarine_acoustic_msgs/DetectionFlag[] flags\n"
+        "float32[] two_way_travel_times\nfloat32[] quality", "marine_acoustic_msgs/msg/SonarDetections"))
+    assert fast_reader(other, "marine_acoustic_msgs/msg/SonarDetections") is None
+    assert fast_reader(other, "sensor_msgs/msg/LaserScan") is None

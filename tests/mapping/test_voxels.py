@@ -143,7 +143,7 @@ def test_map_file_and_octomap_export_round_trip(tmp_path):
     ijk, lo = vm.known_voxels()
     np.testing.assert_array_equal(back.lookup(ijk), lo)
     occupied = lo > logodds(0.5)
-    write_octomap_bt(tmp_path / "map.bt", ijk, occupied, 0.1)
+    write_octomap_bt(tmp_path / "map.bt", vm.octree_leaves(logodds(0.5)), 0.1)
     tree = pyoctomap.OcTree(0.1)
     assert tree.readBinary(str(tmp_path / "map.bt"))
     centers = vm.centers(ijk)
@@ -158,3 +158,39 @@ def test_beams_beyond_the_reach_of_the_packed_coordinates_are_refused():
     with pytest.raises(MappingError, match="farther than"):
         vm.integrate(np.array([[0.0, 0.0, 0.0]]), np.array([[far, 0.0, 0.0]]), np.array([True]), np.array([0, 1]))
     assert np.isnan(vm.lookup(np.array([[REACH + 5, 0, 0], [-REACH - 5, 0, 0]]))).all()
+
+
+def test_occupied_voxels_and_octree_leaves_list_the_known_voxels(tmp_path):
+    rng = np.random.default_rng(3)
+    vm = VoxelMap(0.1, OCTOMAP)
+    o = np.tile([0.0, 0.0, 3.0], (400, 1))
+    e = np.column_stack([rng.uniform(-2, 2, 400), rng.uniform(-2, 2, 400), rng.uniform(-1.2, -0.8, 400)])
+    for _ in range(2):
+        vm.integrate(o, e, rng.random(400) < 0.9, np.array([0, 200, 400]))
+    ijk, lo = vm.known_voxels()
+    threshold = logodds(0.6)
+    occ_ijk, occ_lo = vm.occupied_voxels(threshold)
+    above = lo > threshold
+    assert 0 < len(occ_ijk) < len(ijk) and vm.known_count == len(ijk)
+    assert {tuple(v) for v in occ_ijk} == {tuple(v) for v in ijk[above]}
+    np.testing.assert_array_equal(np.sort(occ_lo), np.sort(lo[above]))
+    leaves = vm.octree_leaves(threshold)
+    assert len(leaves) == len(ijk) and np.all(np.diff(leaves >> np.uint64(2)) > 0)  # sorted, unique: no sort needed
+    assert np.count_nonzero((leaves & np.uint64(3)) == 2) == len(occ_ijk)  # occupied leaves
+
+
+def test_a_uniform_octant_is_pruned_to_one_leaf_in_the_bt(tmp_path):
+    vm = VoxelMap(0.1, OCTOMAP)
+    cube = np.stack(np.meshgrid(*[np.arange(16)] * 3, indexing="ij"), -1).reshape(-1, 3)  # one block, all free
+    lo = np.full(len(cube), -0.4, np.float32)
+    lo[0] = 0.9  # one occupied voxel in the corner
+    vm = VoxelMap.from_voxels(0.1, OCTOMAP, cube, lo)
+    write_octomap_bt(tmp_path / "map.bt", vm.octree_leaves(0.0), 0.1)
+    size = int(next(ln for ln in (tmp_path / "map.bt").read_bytes().split(b"\n") if ln.startswith(b"size")).split()[1])
+    # 16 inner nodes down to the corner voxel, beside the branch 7 pruned free octants at each of the block's
+    # three upper levels, and the corner's 8 voxels: 45 nodes for 4096 voxels
+    assert size == 16 + 3 * 7 + 8
+    tree = pyoctomap.OcTree(0.1)
+    assert tree.readBinary(str(tmp_path / "map.bt"))
+    assert tree.isNodeOccupied(tree.search((0.05, 0.05, 0.05)))
+    assert not tree.isNodeOccupied(tree.search((1.55, 1.55, 1.55))) and not tree.isNodeOccupied(tree.search((0.15, 0.05, 0.05)))
