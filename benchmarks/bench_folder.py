@@ -3,11 +3,12 @@ photogrammetry user hands it one: the SfM time a user waits for, and the dense m
 screened-Poisson surface over the same SfM points (what auvpost delivered for such folders before the one dense
 path).
 
-    .venv/bin/python benchmarks/bench_folder.py [--image-size 640x480] [--images 32] [--seed 5]
+    .venv/bin/python benchmarks/bench_folder.py [--image-size 640x480] [--images 32] [--seed 5] [--camera-rate 2]
 
 The folder holds `--images` consecutive left images of a simulated single-camera dive (`auvpost simulate --scene
-manifold --seed S --camera mono --no-survey --image-size WxH`, made once under benchmarks/data/), from a quarter of
-the way into its photo passes. `auvpost reconstruct` runs in a fresh process with its defaults (a folder without
+manifold --seed S --camera mono --no-survey --image-size WxH`, with `sim.camera.rate` frames per second during the
+photo passes, made once under benchmarks/data/), from a quarter of the way into its photo passes, or earlier where
+fewer remain after that. `auvpost reconstruct` runs in a fresh process with its defaults (a folder without
 a calibration is self-calibrated). Both surfaces are moved onto the truth by the similarity of the model's camera
 centres to the true ones, then ICP, and scored against the true surfaces the cameras could see (F-score at 1, 2
 and 5 cm, inside the manifold's box + 0.5 m). Last line: folder_sfm_seconds=X (the goal for 60 images at 1280 × 720:
@@ -51,7 +52,7 @@ def write_folder(dive: Path, folder: Path, count: int) -> dict[str, float]:
     folder.mkdir(parents=True)
     with DiveLog(dive) as log:
         times = np.array([f.t for f in log.stereo()])
-        start = float(times[len(times) // 4])
+        start = float(times[max(0, min(len(times) // 4, len(times) - count))])
         written = {}
         for i, frame in enumerate(log.stereo(start=start)):
             if i == count:
@@ -90,10 +91,14 @@ def main() -> None:
     ap.add_argument("--image-size", default="640x480")
     ap.add_argument("--images", type=int, default=32)
     ap.add_argument("--seed", type=int, default=5)
+    ap.add_argument("--camera-rate", type=float, default=2.0, help="frames per second (the simulator's default: 2)")
     args = ap.parse_args()
-    dive = ensure_dive(REPO / "benchmarks" / "data" / f"folder_mono_{args.image_size}_{args.seed}", "--scene", "manifold",
-                       "--seed", str(args.seed), "--camera", "mono", "--no-survey", "--image-size", args.image_size)
+    name = f"folder_mono_{args.image_size}_{args.seed}" + (f"_{args.camera_rate:g}hz" if args.camera_rate != 2.0 else "")
     work = Path(tempfile.mkdtemp(prefix="bench_folder_"))
+    sim_config = work / "sim.yaml"
+    sim_config.write_text(f"sim:\n  camera:\n    rate: {args.camera_rate}\n")
+    dive = ensure_dive(REPO / "benchmarks" / "data" / name, "--scene", "manifold", "--seed", str(args.seed),
+                       "--camera", "mono", "--no-survey", "--image-size", args.image_size, "--config", str(sim_config))
     try:
         times = write_folder(dive, work / "images", args.images)
         t0 = time.perf_counter()
@@ -119,7 +124,8 @@ def main() -> None:
                                             MAX_DEPTH, box)
         (camera,) = pycolmap.Reconstruction(out / "sparse").cameras.values()
         sfm = m["seconds_sfm"]
-        print(f"{args.images} images {args.image_size}, no calibration, no navigation; seed {args.seed}; 2 cores")
+        print(f"{len(times)} images {args.image_size} (at {args.camera_rate:g} Hz), no calibration, no navigation; "
+              f"seed {args.seed}; 2 cores")
         print(f"registered {m['images_registered']}/{m['images_selected']} (of {m['images_total']}); focal length "
               f"{camera.params[0]:.1f} px self-calibrated, true {cal.K[0, 0]:.1f} px")
         print(f"reconstruct {wall:.1f} s in a fresh process: SfM {sum(sfm.values()):.1f} s (extract {sfm['extract']:.1f}, "
