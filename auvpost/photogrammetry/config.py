@@ -38,8 +38,12 @@ class ReconstructConfig:
     correct: bool = True  # grey-world + CLAHE for matching and texture
     clahe_clip: float = 2.0
     sift_max_features: int = 8192  # SIFT features kept per image (the strongest)
-    sift_first_octave: int = -1  # SIFT's first octave: -1 upsamples each image 2× first (COLMAP's default, the most
-    # small features), 0 works at the image's own size (about 3× faster extraction)
+    sift_first_octave: int | None = None  # SIFT's first octave: -1 upsamples each image 2× first (COLMAP's default,
+    # the most small features), 0 works at the image's own size (about 3× faster extraction); None: -1 for images
+    # whose longer side is under sift_upsample_below px, else 0
+    sift_upsample_below: int = 1000  # px: a 1280-px image at its own size already resolves what a 640-px one
+    # upsampled does (tuned on the 1280 × 960 rig of benchmarks/accuracy.py and the 1280 × 720 folder of
+    # bench_folder.py; the 640 × 480 dives keep COLMAP's default)
     mapper: Mapper = Mapper.NAVIGATION  # navigation: a calibrated rig logged with its navigation poses starts from
     # them (the frames that see the same surfaces matched, points triangulated, then a bundle adjustment; anything
     # else maps incrementally); incremental (COLMAP) or global (GLOMAP: rotation averaging, then global positioning)
@@ -90,7 +94,7 @@ class ReconstructConfig:
     crop_to_object: bool = True  # with `object`, keep the mesh within the object's box (+ region_margin)
 
     def __post_init__(self) -> None:
-        check_options(self, positive=("region_margin", "clahe_clip", "sift_max_features", "sequential_overlap", "spatial_max_distance", "view_neighbors",
+        check_options(self, positive=("region_margin", "clahe_clip", "sift_max_features", "sift_upsample_below", "sequential_overlap", "spatial_max_distance", "view_neighbors",
                                        "prior_sigma", "max_depth", "voxel", "tsdf_truncation", "tsdf_weight_threshold",
                                        "min_depth", "sgbm_block", "motion_gate", "sgbm_sigma_disparity",
                                        "target_triangles", "texture_size"),

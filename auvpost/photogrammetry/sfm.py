@@ -131,6 +131,21 @@ def run_sfm(images: ImageSet, work: Path, config: ReconstructConfig) -> SparseMo
         return _run_sfm(images, work, config, advance=advance)
 
 
+def image_size(path: Path) -> tuple[int, int]:
+    """(width, height) of an image file, from its header."""
+    from PIL import Image
+
+    with Image.open(path) as im:
+        return im.size
+
+
+def first_octave(config: ReconstructConfig, longer_side: int) -> int:
+    """SIFT's first octave for images whose longer side is longer_side px (config.sift_first_octave where set)."""
+    if config.sift_first_octave is not None:
+        return config.sift_first_octave
+    return -1 if longer_side < config.sift_upsample_below else 0
+
+
 def _run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, advance) -> SparseModel:
     db = work / "database.db"
     db.unlink(missing_ok=True)
@@ -144,7 +159,7 @@ def _run_sfm(images: ImageSet, work: Path, config: ReconstructConfig, *, advance
     extraction = pycolmap.FeatureExtractionOptions()
     extraction.num_threads = -1
     extraction.sift.max_num_features = config.sift_max_features
-    extraction.sift.first_octave = config.sift_first_octave
+    extraction.sift.first_octave = first_octave(config, max(image_size(images.paths()[0])))
     names = [f"left/{n}" for n in images.names] + ([f"right/{n}" for n in images.names] if images.stereo else [])
     t0 = time.perf_counter()
     pycolmap.extract_features(db, images.root, image_names=names, camera_mode=pycolmap.CameraMode.PER_FOLDER,

@@ -72,3 +72,17 @@ def test_the_rigs_baseline_sets_the_scale_not_the_navigation():
     got = np.linalg.norm(centres[1:] - centres[0], axis=1)
     want = np.linalg.norm(truth[1:] - truth[0], axis=1)
     assert np.abs(got / want - 1.0).max() < 0.002, got / want
+
+
+def test_sift_upsamples_small_images_only_unless_told(tmp_path):
+    from PIL import Image
+
+    from auvpost.photogrammetry.config import ReconstructConfig
+    from auvpost.photogrammetry.sfm import first_octave, image_size
+
+    Image.new("L", (1280, 720)).save(tmp_path / "big.png")
+    assert image_size(tmp_path / "big.png") == (1280, 720)
+    auto = ReconstructConfig()
+    assert first_octave(auto, 640) == -1 and first_octave(auto, 1280) == 0
+    assert first_octave(ReconstructConfig(sift_first_octave=-1), 1280) == -1
+    assert first_octave(ReconstructConfig(sift_first_octave=0), 640) == 0
