@@ -130,16 +130,20 @@ def _align(pos: int, size: int) -> int:
     return pos + (-(pos - 4) % size)
 
 
-def _f32_array(raw: bytes, pos: int) -> tuple[np.ndarray, int]:
+def _length(raw: bytes, pos: int) -> tuple[int, int]:
+    """A sequence's (or string's) uint32 length at pos, and where its elements start."""
     pos = _align(pos, 4)
-    (n,) = struct.unpack_from("<I", raw, pos)
-    return np.frombuffer(raw, np.float32, n, pos + 4), pos + 4 + 4 * n
+    return struct.unpack_from("<I", raw, pos)[0], pos + 4
+
+
+def _f32_array(raw: bytes, pos: int) -> tuple[np.ndarray, int]:
+    n, pos = _length(raw, pos)
+    return np.frombuffer(raw, np.float32, n, pos), pos + 4 * n
 
 
 def _string(raw: bytes, pos: int) -> tuple[str, int]:
-    pos = _align(pos, 4)
-    (n,) = struct.unpack_from("<I", raw, pos)
-    return raw[pos + 4:pos + 3 + n].decode(), pos + 4 + n
+    n, pos = _length(raw, pos)  # n counts the terminating NUL
+    return raw[pos:pos + n - 1].decode(), pos + n
 
 
 def _header(raw: bytes) -> tuple[_Fields, int]:
@@ -170,10 +174,9 @@ def _read_sonar_detections(raw: bytes) -> _Fields:
     frequency, sound_speed = struct.unpack_from("<ff", raw, pos)
     tx_beamwidths, pos = _f32_array(raw, pos + 8)
     rx_beamwidths, pos = _f32_array(raw, pos)
-    pos = _align(pos, 4)
-    (n_flags,) = struct.unpack_from("<I", raw, pos)
-    flags = np.frombuffer(raw, np.uint8, n_flags, pos + 4)
-    pos += 4 + n_flags
+    n_flags, pos = _length(raw, pos)
+    flags = np.frombuffer(raw, np.uint8, n_flags, pos)
+    pos += n_flags
     arrays = {}
     for name in ("two_way_travel_times", "tx_delays", "intensities", "tx_angles", "rx_angles"):
         arrays[name], pos = _f32_array(raw, pos)

@@ -393,10 +393,16 @@ class VoxelMap:
     def load_kernels(self) -> None:
         """Load the integration kernel from numba's cache (a fresh process's first call pays it, about 0.3 s), by
         calling it on no scans: ahead of the data, on a thread that would otherwise wait."""
-        q = (0, 0, 0, 0)
-        _integrate(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.bool_), np.zeros(1, np.int64), 0,
-                   self._scan_id + 1, 1.0 / self.resolution, *q, self._keys, self._vals, self.block_keys, self.cells,
-                   self._n)
+        self._apply(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.bool_), np.zeros(1, np.int64), 0)
+
+    def _apply(self, origins, ends, hits, starts, done: int) -> int:
+        """The integration kernel on scans done.. of starts (ids from the next scan id); returns where it stopped."""
+        m = self.model
+        # the miss step is rounded down, so that one miss (P = p_miss exactly) stays strictly below a threshold of
+        # p_miss, as in floating point
+        q = (round(m.hit * LO_SCALE), int(np.floor(m.miss * LO_SCALE)), round(m.lo * LO_SCALE), round(m.hi * LO_SCALE))
+        return _integrate(origins, ends, hits, starts, done, self._scan_id + 1, 1.0 / self.resolution, *q,
+                          self._keys, self._vals, self.block_keys, self.cells, self._n)
 
     def integrate(self, origins: np.ndarray, ends: np.ndarray, hits: np.ndarray, scan_starts: np.ndarray) -> None:
         """Rays origins[i] → ends[i] (world, m); hits[i]: the end holds a return (else the whole ray clears).
@@ -409,10 +415,6 @@ class VoxelMap:
             raise MappingError(f"a beam reaches farther than {REACH * self.resolution:.0f} m from the map frame's "
                                "origin, beyond what the map can hold at this resolution: map in a local frame "
                                "(or at a coarser --resolution)")
-        m = self.model
-        # the miss step is rounded down, so that one miss (P = p_miss exactly) stays strictly below a threshold of
-        # p_miss, as in floating point
-        q = (round(m.hit * LO_SCALE), int(np.floor(m.miss * LO_SCALE)), round(m.lo * LO_SCALE), round(m.hi * LO_SCALE))
         s = 0
         n_scans = len(scan_starts) - 1
         while s < n_scans:
@@ -423,8 +425,7 @@ class VoxelMap:
             starts = scan_starts[s:s + chunk + 1]
             done = 0
             while done < chunk:
-                done = _integrate(origins, ends, hits, starts, done, self._scan_id + 1, 1.0 / self.resolution, *q,
-                                  self._keys, self._vals, self.block_keys, self.cells, self._n)
+                done = self._apply(origins, ends, hits, starts, done)
                 if done < chunk:
                     self._grow()
             self._scan_id += chunk
