@@ -36,6 +36,8 @@ class ReferenceConfig:
     tracking_drift: float = 0.01  # m/s ... growing with the time between the frames
     tracking_heading_sigma_deg: float = 0.5
     tracking_min_points: int = 3  # the tight gate makes 3 identified CPs safe
+    track_min_ncc: float = 0.5  # under the tracking prior a CP may only be a cloud point whose patch correlates
+    # this well with the CP's patch in a nearby referenced frame: a CP is tracked, not found anew
     same_pose_tolerance: float = 0.1  # m: assignments whose poses place every CP within this are one answer
     exhaustive_max_checks: int = 200_000  # subsets sorted or compared per frame (about 2 s on the 2-core CI machine)
     refine_min_rate: float = 0.5  # --refine-model keeps the CPs identified in at least this share of the frames
@@ -46,4 +48,4 @@ class ReferenceConfig:
         check_options(self, positive=("max_range", "min_points", "prior_k", "nav_sigma", "tracking_sigma",
                                        "tracking_min_points", "same_pose_tolerance", "exhaustive_max_checks"),
                       non_negative=("start", "stop", "image_margin", "nav_heading_sigma_deg", "tracking_window",
-                                    "tracking_drift", "tracking_heading_sigma_deg", "refine_min_rate"))
+                                    "tracking_drift", "tracking_heading_sigma_deg", "track_min_ncc", "refine_min_rate"))

@@ -61,6 +61,7 @@ class FrameResult:
     in_view: tuple[int, ...] = ()  # points of set_key's model predicted in view
     cloud_points: int = 0
     identified: dict[int, np.ndarray] = field(default_factory=dict)  # model point → its stereo point (rectified frame)
+    appearance: dict[tuple, np.ndarray] = field(default_factory=dict)  # CpSet.point_key → its image patch
     ambiguous: bool = False
     alternatives: list[str] = field(default_factory=list)  # the other equally good assignments (CP numbers)
     reason: str = ""
@@ -140,6 +141,26 @@ def _within_gate(cloud: StereoCloud, predicted: np.ndarray, sigma: np.ndarray, k
     return np.einsum("jia,jiab,jib->ji", diff, np.linalg.inv(cov), diff) <= k * k
 
 
+def image_turn(object_from_camera: np.ndarray) -> float:
+    """The angle (rad) in the image plane of the object's x axis, or of its y axis less 90° where x runs nearly
+    along the optical axis: patches sampled on a grid turned by it are aligned with the object in every view."""
+    x, y = object_from_camera.T[:, 0], object_from_camera.T[:, 1]  # the object's axes in the camera frame
+    if np.hypot(x[0], x[1]) >= np.hypot(y[0], y[1]):
+        return float(np.arctan2(x[1], x[0]))
+    return float(np.arctan2(y[1], y[0]) - np.pi / 2)
+
+
+def _looks_alike(patches: np.ndarray, s: CpSet, appearance: dict[tuple, np.ndarray], min_ncc: float) -> np.ndarray:
+    """(M, N): cloud point j may be CP i if it looks like CP i where a nearby frame identified it (NCC of their
+    patches); a CP no nearby frame identified may be any point."""
+    out = np.ones((len(patches), len(s.points)), bool)
+    for i in range(len(s.points)):
+        seen = appearance.get(s.point_key(i))
+        if seen is not None:
+            out[:, i] = patches @ seen >= min_ncc
+    return out
+
+
 class Fit(NamedTuple):
     """A consistent assignment (cloud index → CP index), its pose, the prior's predicted CPs placed by that pose,
     and their largest distance from the model in gate units (≤ 1: the pose agrees with the prior)."""
@@ -158,12 +179,15 @@ def _identify_set(s: CpSet, prior: Prior, predicted: np.ndarray, world_from_rect
         return res
     gate = prior.gate(s, cfg.prior_k)
     allowed = _within_gate(cloud, predicted, gate / cfg.prior_k, cfg.prior_k)
+    rotation = (np.linalg.inv(prior.world_from_object) @ world_from_rect)[:3, :3]  # object ← camera, from the prior
+    if prior.appearance is not None:
+        patches = cloud.patches(np.arange(len(cloud.points)), image_turn(rotation), cfg.stereo)
+        allowed &= _looks_alike(patches, s, prior.appearance, cfg.track_min_ncc)
     cand = np.flatnonzero(allowed.any(axis=1))
     if len(cand) < 3:
         res.reason = "fewer than 3 stereo points near the CPs"
         return res
     pts, cov = cloud.points[cand], cloud.cov[cand]
-    rotation = (np.linalg.inv(prior.world_from_object) @ world_from_rect)[:3, :3]  # object ← camera, from the prior
     if cfg.method is Method.EXHAUSTIVE:
         sigma = float(np.median(np.sqrt(np.linalg.eigvalsh(cov)[:, -1])))
         ident = identify_exhaustive(s.points, pts, sigma=sigma, max_checks=cfg.exhaustive_max_checks)
@@ -203,5 +227,8 @@ def _identify_set(s: CpSet, prior: Prior, predicted: np.ndarray, world_from_rect
         return res
     a, pose = inside[0].assignment, inside[0].pose
     res.identified = {int(i): pts[j] for j, i in a.items()}
+    js = sorted(a)
+    patches = cloud.patches(cand[js], image_turn(pose.R), cfg.stereo)
+    res.appearance = {s.point_key(int(a[j])): p for j, p in zip(js, patches)}
     res.pose = pose
     return res

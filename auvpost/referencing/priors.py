@@ -26,6 +26,8 @@ class Prior:
     rotation_sigma: float  # rad
     min_points: int
     source: str
+    appearance: dict[tuple, np.ndarray] | None = None  # tracking: each CP's image patch (CpSet.point_key → patch)
+    # where a nearby referenced frame identified it; a CP may then only be a cloud point that looks like it
 
     def gate(self, s: CpSet, k: float) -> np.ndarray:
         lever = np.linalg.norm(s.points, axis=1)
@@ -44,7 +46,9 @@ def carried_sigma(anchor_sigma: float, dt: float, cfg: ReferenceConfig) -> float
     return float(np.hypot(anchor_sigma, cfg.tracking_sigma + cfg.tracking_drift * abs(dt)))
 
 
-def tracking_prior(world_from_object: np.ndarray, dt: float, anchor_sigma: float, cfg: ReferenceConfig) -> Prior:
-    """The pose a frame referenced dt s away gave (its own σ anchor_sigma), carried over by the navigation."""
-    return Prior(world_from_object, carried_sigma(anchor_sigma, dt, cfg), float(np.deg2rad(cfg.tracking_heading_sigma_deg)), cfg.tracking_min_points,
-                 "tracking")
+def tracking_prior(world_from_object: np.ndarray, dt: float, anchor_sigma: float, cfg: ReferenceConfig,
+                   appearance: dict[tuple, np.ndarray]) -> Prior:
+    """The pose a frame referenced dt s away gave (its own σ anchor_sigma), carried over by the navigation, and the
+    CPs' appearance in the referenced frames nearby."""
+    return Prior(world_from_object, carried_sigma(anchor_sigma, dt, cfg), float(np.deg2rad(cfg.tracking_heading_sigma_deg)),
+                 cfg.tracking_min_points, "tracking", appearance)

@@ -34,6 +34,10 @@ class CpSet:
         """Whether the model joins several sets (its points' members name more than one set id)."""
         return len({sid for point in self.members for sid, _ in point}) > 1
 
+    def point_key(self, i: int) -> tuple:
+        """Point i's identity across the object's sets and their union: the object and its position (to SAME_CP)."""
+        return (self.object.id, *np.round(self.points[i] / SAME_CP).astype(int).tolist())
+
     def label(self, i: int) -> str:
         """Point i as frames.csv names it: its CP number in a set; set and number (the first naming it) in a union."""
         sid, n = self.members[i][0]

@@ -16,17 +16,20 @@ def tracking_priors(results: dict[float, FrameResult], objects: dict[str, CpSet]
     """For each unreferenced frame, the tracking prior of every object referenced within the tracking window: from
     the referenced frame that gives the tightest prior (its own σ with the drift since), not merely the nearest; a
     poorly fixed pose carried over as if exact is how a wrong pose spreads to its neighbours."""
-    anchors = {oid: [(r.t, r.world_from_object, r.position_sigma) for r in results.values() if r.pose is not None
-                     and r.object_id == oid] for oid in objects}
+    anchors = {oid: [r for r in results.values() if r.pose is not None and r.object_id == oid] for oid in objects}
     retry = {}
     for t, r in results.items():
         if r.pose is not None:
             continue
         priors = {}
         for oid, refs in anchors.items():
-            near = [tracking_prior(w, t - ta, s, rc) for ta, w, s in refs if abs(ta - t) <= rc.tracking_window]
+            near = sorted((a for a in refs if abs(a.t - t) <= rc.tracking_window), key=lambda a: abs(a.t - t))
             if near:
-                priors[oid] = min(near, key=lambda p: p.sigma)
+                appearance: dict = {}
+                for a in reversed(near):  # each CP as the nearest frame that identified it saw it
+                    appearance.update(a.appearance)
+                priors[oid] = min((tracking_prior(a.world_from_object, t - a.t, a.position_sigma, rc, appearance)
+                                   for a in near), key=lambda p: p.sigma)
         if priors:
             retry[t] = priors
     return retry

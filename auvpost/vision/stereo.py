@@ -4,7 +4,7 @@ point's covariance from the stereo error model (ALGORITHMS.md §4: σ_z ≈ z² 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numba
@@ -84,6 +84,9 @@ class StereoSettings:
     # median 2-D error is 0.34 px on the simulator's anti-aliased 640 × 480 images, with heavier tails at corners on
     # occluding edges
     sigma_disparity: float = 0.25  # px, σ of the disparity of a matched pair (median error 0.14 px, p90 0.40 px)
+    patch_radius: float = 0.03  # m: each point's appearance is its image around it over this radius on the object,
+    patch_size: int = 9  # sampled on a grid of patch_size × patch_size: so that frames at other ranges and
+    # resolutions compare by NCC (tracking a CP from frame to frame)
 
 
 @dataclass(frozen=True)
@@ -94,6 +97,15 @@ class StereoCloud:
     cov: np.ndarray  # (M, 3, 3)
     left_px: np.ndarray  # (M, 2) rectified left pixel
     disparity: np.ndarray  # (M,)
+    image: np.ndarray | None = None  # the rectified left image (grey), for the points' appearance
+    K: np.ndarray | None = None  # its camera matrix
+
+    def patches(self, index: np.ndarray, turn: float, s: StereoSettings) -> np.ndarray:
+        """(len(index), patch_size²): the points' appearance, zero-mean and unit-norm (NCC = dot product): the image
+        around each over patch_radius on the object (a fixed size whatever the range or resolution), its grid turned
+        by `turn` (rad, in the image plane) so that views at other headings compare."""
+        spacing = s.patch_radius * self.K[0, 0] / self.points[index, 2] / ((s.patch_size - 1) / 2)
+        return metric_patches(self.image, self.left_px[index], spacing, turn, s.patch_size)
 
 
 def _grey(img: np.ndarray) -> np.ndarray:
@@ -240,7 +252,28 @@ def triangulate(left_px: np.ndarray, right_px: np.ndarray, K: np.ndarray, baseli
 
 
 def stereo_cloud(left: np.ndarray, right: np.ndarray, rectifier: Rectifier, s: StereoSettings) -> StereoCloud:
-    """A raw stereo pair → its triangulated corner cloud in the rectified left frame."""
+    """A raw stereo pair → its triangulated corner cloud in the rectified left frame, with each point's appearance."""
     rl, rr = rectifier.rectify(_grey(left), _grey(right))
     lp, rp = match_corners(rl, rr, s, rectifier.K[0, 0] * rectifier.baseline / s.min_range)
-    return triangulate(lp, rp, rectifier.K, rectifier.baseline, s.sigma_px, s.sigma_disparity)
+    cloud = triangulate(lp, rp, rectifier.K, rectifier.baseline, s.sigma_px, s.sigma_disparity)
+    return replace(cloud, image=rl, K=rectifier.K)
+
+
+def metric_patches(grey: np.ndarray, px: np.ndarray, spacing: np.ndarray, turn: float, size: int) -> np.ndarray:
+    """(M, size²): the image on a size × size grid around each pixel, its cells spacing[m] px apart and its axes
+    turned by `turn` (rad), zero-mean and unit-norm. The image is smoothed to the typical cell first so that a
+    coarse grid does not alias."""
+    if not len(px):
+        return np.zeros((0, size * size), np.float32)
+    img = grey.astype(np.float32)
+    if np.median(spacing) > 1.0:
+        img = cv2.GaussianBlur(img, (0, 0), 0.5 * float(np.median(spacing)))
+    g = np.arange(size) - (size - 1) / 2
+    gx, gy = np.meshgrid(g, g)
+    c, sn = np.cos(turn), np.sin(turn)
+    mx = (px[:, 0, None, None] + spacing[:, None, None] * (c * gx - sn * gy)).astype(np.float32)
+    my = (px[:, 1, None, None] + spacing[:, None, None] * (sn * gx + c * gy)).astype(np.float32)
+    vals = cv2.remap(img, np.ascontiguousarray(mx.reshape(-1, size)), np.ascontiguousarray(my.reshape(-1, size)),
+                     cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(len(px), size * size)
+    vals -= vals.mean(axis=1, keepdims=True)
+    return vals / np.maximum(np.linalg.norm(vals, axis=1, keepdims=True), 1e-6)

@@ -67,3 +67,15 @@ def test_weighted_fit_beats_plain_kabsch_and_its_covariance_matches_monte_carlo(
     err_weighted = np.linalg.norm(ts - t, axis=1).mean()
     err_plain = np.linalg.norm(plain - t, axis=1).mean()
     assert err_weighted < err_plain
+
+
+def test_image_turn_follows_the_object_in_the_image():
+    """A camera turned by θ about its optical axis sees the object's axes turned by −θ; a camera looking along the
+    object's x axis aligns patches with its y axis instead."""
+    from auvpost.referencing.frame import image_turn
+
+    for theta in (0.0, 0.4, -1.2, 2.9):
+        assert abs(image_turn(Rotation.from_euler("z", theta).as_matrix()) + theta) < 1e-9
+    along_x = Rotation.from_euler("y", np.pi / 2).as_matrix()  # camera z = object x
+    turned = Rotation.from_euler("y", np.pi / 2).as_matrix() @ Rotation.from_euler("z", 0.3).as_matrix()
+    assert abs((image_turn(turned) - image_turn(along_x)) + 0.3) < 1e-9

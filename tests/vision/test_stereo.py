@@ -11,7 +11,9 @@ import numpy as np
 from auvpost.geometry import quat_to_matrix
 from auvpost.io.bag import DiveLog
 from auvpost.io.truth import load_trajectory
-from auvpost.vision.stereo import Rectifier, StereoSettings, stereo_cloud, triangulate
+import cv2
+
+from auvpost.vision.stereo import Rectifier, StereoSettings, metric_patches, stereo_cloud, triangulate
 
 SAMPLE = Path(__file__).resolve().parents[2] / "sample_data" / "manifold"
 K = np.array([[457.0, 0, 320], [0, 457.0, 240], [0, 0, 1]])  # the simulator's camera
@@ -66,3 +68,23 @@ def test_matched_corners_have_the_true_disparity_of_the_cps():
     assert len(errors) >= 15
     assert np.median(errors) < s.sigma_disparity  # median |error| of a Gaussian is 0.67 σ
     assert np.mean(errors < 3 * s.sigma_disparity) >= 0.9
+
+
+def test_metric_patches_match_across_range_and_heading():
+    """A texture seen nearer (1.6 × larger) and turned by 35°: the patches of the same spots correlate when sampled
+    at the scaled spacing and turned grid; other spots do not."""
+    rng = np.random.default_rng(3)
+    base = cv2.GaussianBlur(rng.uniform(0, 255, (400, 400)).astype(np.float32), (0, 0), 2.0)
+    alpha, scale, c = np.deg2rad(35.0), 1.6, np.array([200.0, 200.0])
+    fwd = scale * np.array([[np.cos(alpha), -np.sin(alpha)], [np.sin(alpha), np.cos(alpha)]])  # base → view
+    inv = np.linalg.inv(fwd)
+    seen = cv2.warpAffine(base, np.hstack([inv, (c - inv @ c)[:, None]]), (400, 400),
+                          flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
+    spots = np.array([[180.0, 210.0], [230.0, 170.0], [160.0, 160.0], [215.0, 235.0]])
+    a = metric_patches(base, spots, np.full(len(spots), 2.0), 0.0, 9)
+    b = metric_patches(seen, c + (spots - c) @ fwd.T, np.full(len(spots), 2.0 * scale), alpha, 9)
+    ncc = a @ b.T
+    assert np.all(np.diag(ncc) > 0.9)
+    assert np.all(ncc[~np.eye(len(spots), dtype=bool)] < 0.5)
+    unturned = metric_patches(seen, c + (spots - c) @ fwd.T, np.full(len(spots), 2.0 * scale), 0.0, 9)
+    assert np.median(np.sum(a * unturned, axis=1)) < 0.7  # the turn is what makes them match
