@@ -20,6 +20,7 @@ from auvpost.io.workspace import StepResult, Workspace, write_json, write_text
 from auvpost import meshes
 from auvpost.photogrammetry import metrics
 from auvpost.photogrammetry.dense import fuse
+from auvpost.photogrammetry.groups import tie_groups
 from auvpost.photogrammetry.errors import ReconstructionError
 from auvpost.photogrammetry.config import DeliveryFrame
 from auvpost.photogrammetry.images import ImageSet, from_dive, from_folder
@@ -77,6 +78,11 @@ def run(source: Path, ws: Workspace, config: Config, *, objects: Path | None = N
         else:
             images = from_folder(source, work / "images", rc)
         sparse = run_sfm(images, work, rc)
+        groups = None
+        if rc.tie_groups:
+            t0 = time.perf_counter()
+            sparse, groups = tie_groups(images, sparse, rc)
+            groups["seconds"] = round(time.perf_counter() - t0, 2)
         box = None
         if region is not None and rc.crop_to_object:
             box = (region[0] - rc.region_margin, region[1] + rc.region_margin)
@@ -113,6 +119,8 @@ def run(source: Path, ws: Workspace, config: Config, *, objects: Path | None = N
             "seconds_sfm": {k: round(v, 2) for k, v in sparse.seconds.items()}, "seconds_dense": round(t_dense, 2),
             "seconds_texture": round(t_texture, 2), "frame": "map" if images.priors is not None else "model",
         }
+        if groups is not None:
+            stats["sfm_groups"] = groups
         if placement is None:
             stats.update(_scale_and_accuracy(images, sparse, mesh, truth, box, rc.max_depth))
         else:

@@ -75,6 +75,8 @@ class ReconstructConfig:
     sgbm_uniqueness_checked: int = 10  # %: the margin of a single camera's matches, which another view must
     # confirm (`combine_depths`): tuned on the held-out mono dive (25 % there: F@2cm 0.51 against 0.58)
     sgbm_all_paths: bool = True  # aggregate along all 8 paths (MODE_HH) instead of the 3-way approximation
+    tie_groups: bool = True  # frames SfM left in groups with no point in common are moved onto the others by ICP of
+    # their dense depth (groups.py): without it a group keeps the navigation's placement relative to the rest
     motion_stereo: bool = True  # a rig: refine each left depth map by SGBM with its neighbour frames' images
     # (longer baselines than the rig's: finer depth on the far surfaces); a single camera always uses them
     dense_neighbors: int = 2  # neighbour frames whose images are matched with each left image (a rig's: both of

@@ -289,33 +289,94 @@ def canonical_order(mesh: o3d.geometry.TriangleMesh) -> o3d.geometry.TriangleMes
     return out
 
 
+class FrameDepths:
+    """Each registered frame's depth maps to fuse: per frame, by SGBM against its neighbour frames
+    (`choose_neighbours`: shared SfM points, triangulation angle, viewing direction) and, for a rig, its own pair. A
+    rig's left depth combines its own pair's with the neighbours' (`combine_depths`), and its right map takes the
+    left's depth where both see a point; a single camera's depth is kept only where two neighbours agree (geometric
+    consistency). A frame's maps depend only on its poses relative to its neighbours'. world_align (4 × 4) maps the
+    model into the output frame."""
+
+    def __init__(self, images: ImageSet, sparse: SparseModel, config: ReconstructConfig, world_align=None) -> None:
+        self.config = config
+        self.rig = rig = images.stereo and images.right_from_left is not None and images.right is not None
+        self.cal = images.left if images.left is not None else calibration_of_camera(next(iter(sparse.reconstruction.cameras.values())))
+        self.rect = Rectifier.from_calibrations(images.left, images.right, images.right_from_left) if rig else None
+        self.K = self.rect.K if rig else self.cal.K
+        align = np.eye(4) if world_align is None else world_align
+        self.names = [n for n in images.names if n in sparse.world_from_left]
+        self.cameras = [align @ sparse.world_from_left[n] for n in self.names]  # world ← left camera
+        self.depths = view_depths(sparse, self.names, self.cameras)
+        # world ← pinhole left camera
+        self.stations = [camera @ self.rect.left_from_rect for camera in self.cameras] if rig else self.cameras
+        self.motion = MotionDepth(self.K, self.cal.width, self.cal.height,
+                                  config if rig else replace(config, sgbm_uniqueness=config.sgbm_uniqueness_checked))
+        self.median = [float(np.median(d)) if len(d) else config.max_depth for d in self.depths]
+        count = config.dense_neighbors if rig else 2 * config.dense_neighbors  # as many depth estimates per view
+        self.neighbours = choose_neighbours(sparse, self.names, self.stations, self.median, self.motion, count) \
+            if config.motion_stereo or not rig else [[]] * len(self.names)
+        self.pair = PairDepth(self.rect, config) if rig else None
+        self.workers = os.cpu_count() or 1
+        self.frames = _Frames(images, self.rect, None if rig else undistortion_maps(self.cal),
+                              keep=2 * count + 1 + 3 * self.workers)
+
+    def views_of(self, i: int) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Frame i's depth maps to fuse: [(depth, image, world ← view camera)], the left (pinhole) view first."""
+        rig, pair, motion, focal, config = self.rig, self.pair, self.motion, self.K[0, 0], self.config
+        images_i = self.frames.frame(self.names[i])
+        pose = self.stations[i]
+        estimates, others = [], []
+        if rig:
+            (depth, _, _), *others = pair.views(*images_i)
+            estimates.append((depth, self.rect.baseline))
+            nearest = max(focal * self.rect.baseline / pair.disparities,
+                          NEAR_MARGIN * float(np.percentile(depth[depth > 0], 1))) \
+                if (depth > 0).sum() >= MIN_DEPTH_PIXELS else None
+        else:
+            nearest = NEAR_MARGIN * float(np.percentile(self.depths[i], 1)) if len(self.depths[i]) else None
+        if nearest is not None:
+            for j in self.neighbours[i]:
+                views = self.frames.frame(self.names[j])
+                sources = [(views[0], self.stations[j])]  # its left image pairs with this one (choose_neighbours)
+                if rig and motion.pairs_with(pose, self.stations[j] @ pair.left_from_right, self.median[i]):
+                    sources.append((views[1], self.stations[j] @ pair.left_from_right))
+                for image, world_from_view in sources:
+                    fine = motion.depth((images_i[0], pose), (image, world_from_view), nearest)
+                    if fine is not None:
+                        estimates.append((fine, float(np.linalg.norm(world_from_view[:3, 3] - pose[:3, 3]))))
+        if not estimates:
+            return []
+        depth = combine_depths(estimates, focal, config, min_agree=1 if rig else 2)
+        others = [(_agreeing_left_depth(d, depth, focal, self.rect.baseline, config), img, rect_from_view)
+                  for d, img, rect_from_view in others] if len(estimates) > 1 else others
+        return [(depth, images_i[0], pose)] + [(d, image, pose @ rect_from_view) for d, image, rect_from_view in others]
+
+    def each(self, consume, description: str) -> None:
+        """consume(i, views_of(i)) for every frame in frame order, as one thread would; the depth maps are computed
+        on every core (OpenCV releases the GIL), at most two frames per worker in flight."""
+        with progress(description, total=len(self.names)) as advance, ThreadPoolExecutor(self.workers) as pool:
+            pending: deque = deque()
+            for i in range(len(self.names)):
+                pending.append((i, pool.submit(self.views_of, i)))
+                if len(pending) > 2 * self.workers:
+                    j, views = pending.popleft()
+                    consume(j, views.result())
+                    advance(1)
+            while pending:
+                j, views = pending.popleft()
+                consume(j, views.result())
+                advance(1)
+
+
 def fuse(images: ImageSet, sparse: SparseModel, config: ReconstructConfig, world_align=None) -> o3d.geometry.TriangleMesh:
-    """Dense model of any registered image set: per registered frame, depth maps by SGBM against its neighbour
-    frames (`choose_neighbours`: shared SfM points, triangulation angle, viewing direction) and, for a rig, its own
-    pair; fused in a TSDF out to the fusion range, the mesh cropped to what the left images see within max_depth.
-    A rig's left depth combines its own pair's with the neighbours' (`combine_depths`), and its right map takes the
-    left's depth where both see a point; a single camera's depth is kept only where two neighbours agree
-    (geometric consistency). world_align (4 × 4) maps the model into the output frame."""
-    rig = images.stereo and images.right_from_left is not None and images.right is not None
-    cal = images.left if images.left is not None else calibration_of_camera(next(iter(sparse.reconstruction.cameras.values())))
-    rect = Rectifier.from_calibrations(images.left, images.right, images.right_from_left) if rig else None
-    K = rect.K if rig else cal.K
-    align = np.eye(4) if world_align is None else world_align
-    names = [n for n in images.names if n in sparse.world_from_left]
-    cameras = [align @ sparse.world_from_left[n] for n in names]  # world ← left camera
-    depths = view_depths(sparse, names, cameras)
-    stations = [camera @ rect.left_from_rect for camera in cameras] if rig else cameras  # world ← pinhole left camera
-    motion = MotionDepth(K, cal.width, cal.height, config if rig else replace(config, sgbm_uniqueness=config.sgbm_uniqueness_checked))
-    median = [float(np.median(d)) if len(d) else config.max_depth for d in depths]
-    count = config.dense_neighbors if rig else 2 * config.dense_neighbors  # as many depth estimates per view
-    neighbours = choose_neighbours(sparse, names, stations, median, motion, count) if config.motion_stereo or not rig else [[]] * len(names)
-    pair = PairDepth(rect, config) if rig else None
-    focal = K[0, 0]
+    """Dense model of any registered image set: each frame's depth maps (`FrameDepths`) fused in a TSDF out to the
+    fusion range, the mesh cropped to what the left images see within max_depth."""
+    depths = FrameDepths(images, sparse, config, world_align)
     device = o3d.core.Device("CPU:0")
     vbg = o3d.t.geometry.VoxelBlockGrid(attr_names=("tsdf", "weight", "color"), attr_dtypes=(o3d.core.float32,) * 3,
                                         attr_channels=((1), (1), (3)), voxel_size=config.voxel, block_resolution=16,
                                         block_count=50000, device=device)
-    intrinsic = o3d.core.Tensor(K, o3d.core.float64)
+    intrinsic = o3d.core.Tensor(depths.K, o3d.core.float64)
     trunc = config.tsdf_truncation
 
     def integrate(depth: np.ndarray, image: np.ndarray, world_from_view: np.ndarray) -> None:
@@ -331,59 +392,13 @@ def fuse(images: ImageSet, sparse: SparseModel, config: ReconstructConfig, world
         vbg.integrate(blocks, d_img, c_img, intrinsic, intrinsic, extrinsic, 1.0, config.fusion_range,
                       trunc_voxel_multiplier=trunc)
 
-    workers = os.cpu_count() or 1
-    frames = _Frames(images, rect, None if rig else undistortion_maps(cal), keep=2 * count + 1 + 3 * workers)
-
-    def views_of(i: int) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        """Frame i's depth maps to fuse: [(depth, image, world ← view camera)]."""
-        images_i = frames.frame(names[i])
-        pose = stations[i]
-        estimates, others = [], []
-        if rig:
-            (depth, _, _), *others = pair.views(*images_i)
-            estimates.append((depth, rect.baseline))
-            nearest = max(focal * rect.baseline / pair.disparities,
-                          NEAR_MARGIN * float(np.percentile(depth[depth > 0], 1))) \
-                if (depth > 0).sum() >= MIN_DEPTH_PIXELS else None
-        else:
-            nearest = NEAR_MARGIN * float(np.percentile(depths[i], 1)) if len(depths[i]) else None
-        if nearest is not None:
-            for j in neighbours[i]:
-                views = frames.frame(names[j])
-                sources = [(views[0], stations[j])]  # its left image pairs with this one (choose_neighbours)
-                if rig and motion.pairs_with(pose, stations[j] @ pair.left_from_right, median[i]):
-                    sources.append((views[1], stations[j] @ pair.left_from_right))
-                for image, world_from_view in sources:
-                    fine = motion.depth((images_i[0], pose), (image, world_from_view), nearest)
-                    if fine is not None:
-                        estimates.append((fine, float(np.linalg.norm(world_from_view[:3, 3] - pose[:3, 3]))))
-        if not estimates:
-            return []
-        depth = combine_depths(estimates, focal, config, min_agree=1 if rig else 2)
-        others = [(_agreeing_left_depth(d, depth, focal, rect.baseline, config), img, rect_from_view)
-                  for d, img, rect_from_view in others] if len(estimates) > 1 else others
-        return [(depth, images_i[0], pose)] + [(d, image, pose @ rect_from_view) for d, image, rect_from_view in others]
-
-    # the depth maps are computed on every core (OpenCV releases the GIL) and fused in frame order, as one thread
-    # would fuse them; at most two frames per worker are in flight
-    with progress("dense depth and fusion", total=len(names)) as advance, ThreadPoolExecutor(workers) as pool:
-        pending: deque = deque()
-        for i in range(len(names)):
-            pending.append(pool.submit(views_of, i))
-            if len(pending) > 2 * workers:
-                for view in pending.popleft().result():
-                    integrate(*view)
-                advance(1)
-        while pending:
-            for view in pending.popleft().result():
-                integrate(*view)
-            advance(1)
-    maps_per_frame = 2 if rig and config.right_depth else 1
+    depths.each(lambda _, views: [integrate(*view) for view in views], "dense depth and fusion")
+    maps_per_frame = 2 if depths.rig and config.right_depth else 1
     threshold = config.tsdf_weight_threshold * maps_per_frame / 2
     if vbg.hashmap().size() == 0:
         raise ReconstructionError("no depth map could be fused", hint="check the images' overlap and calibration")
     mesh = canonical_order(vbg.extract_triangle_mesh(weight_threshold=threshold).to_legacy())
-    seen = seen_within(np.asarray(mesh.vertices), mesh, cameras, cal, config.max_depth,
+    seen = seen_within(np.asarray(mesh.vertices), mesh, depths.cameras, depths.cal, config.max_depth,
                        occlusion_tolerance=config.crop_occlusion_tolerance)
     mesh.remove_vertices_by_mask(~seen)
     return mesh

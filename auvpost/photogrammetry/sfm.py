@@ -40,6 +40,24 @@ class SparseModel:
         rec.transform(pycolmap.Sim3d(1.0, pycolmap.Rotation3d(transform[:3, :3]), transform[:3, 3]))
         return replace(self, reconstruction=rec, world_from_left={n: transform @ p for n, p in self.world_from_left.items()})
 
+    def frames_moved(self, names: set[str], transform: np.ndarray) -> SparseModel:
+        """The model with these frames, their images and the SfM points they observe moved (4 × 4 rigid: new ←
+        current): a group of frames that shares no SfM point with the others."""
+        rec = pycolmap.Reconstruction(self.reconstruction)
+        frames, points = set(), set()
+        for im in rec.images.values():
+            if im.name.split("/", 1)[-1] in names:
+                frames.add(im.frame_id)
+                points.update(p.point3D_id for p in im.points2D if p.has_point3D())
+        current_from_new = np.linalg.inv(transform)
+        inverse = pycolmap.Rigid3d(pycolmap.Rotation3d(current_from_new[:3, :3]), current_from_new[:3, 3])
+        for fid in frames:
+            rec.frames[fid].rig_from_world = rec.frames[fid].rig_from_world * inverse
+        for pid in points:
+            rec.points3D[pid].xyz = transform[:3, :3] @ rec.points3D[pid].xyz + transform[:3, 3]
+        return replace(self, reconstruction=rec, world_from_left={
+            n: transform @ p if n in names else p for n, p in self.world_from_left.items()})
+
 
 # ROS CameraInfo distortion models → (COLMAP camera model, its distortion coefficients in ROS / OpenCV order).
 # plumb_bob is k1 k2 p1 p2 k3: COLMAP's OPENCV holds all but k3, so a non-zero k3 takes FULL_OPENCV (k4–k6 = 0);
