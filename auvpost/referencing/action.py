@@ -124,14 +124,15 @@ def _reference_dive(log: DiveLog, sets: list[CpSet], rc: ReferenceConfig, truth:
 
 def _tally(results: dict[float, FrameResult], sets: list[CpSet], outside: int) -> dict:
     """Per set and CP: the frames that had it in view, and those that identified it (a union's point counts for
-    every set that names it)."""
+    every set that names it). A CP identified where the prior did not predict it in view was in view too: the
+    rate never exceeds 1."""
     own = [s for s in sets if not s.is_union]
     tally = {"in_view": {s.key: {n: 0 for (_, n), in s.members} for s in own},
              "identified": {s.key: {n: 0 for (_, n), in s.members} for s in own}, "outside_navigation": outside}
     by_key = {s.key: s for s in sets}
     for r in results.values():
         s = by_key.get(r.set_key)
-        for what, points in (("in_view", r.in_view), ("identified", r.identified)):
+        for what, points in (("in_view", set(r.in_view) | set(r.identified)), ("identified", r.identified)):
             for i in points:
                 for sid, n in s.members[i]:
                     tally[what][f"{s.object.id}/{sid}"][n] += 1

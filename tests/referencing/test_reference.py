@@ -61,6 +61,7 @@ def test_refined_model_keeps_the_reliable_cps(referenced):
     for sid, points in refined.cp_sets.items():
         rates = audit["per_cp_detection_rate"][f"{original.id}/{sid}"]
         assert set(points) <= set(original.cp_sets[sid]) and len(points) >= 3
+        assert all(r is None or 0.0 <= r <= 1.0 for r in rates.values())  # a share of the frames with it in view
         kept = [rates[str(n)] or 0.0 for n in points]
         dropped = [rates[str(n)] or 0.0 for n in original.cp_sets[sid] if n not in points]
         assert len(points) == 3 or min(kept) >= 0.5
