@@ -22,6 +22,7 @@ AGREE = 0.02  # m: ICP started from the navigation's placement and from it shift
 # move have one minimum, a seabed alone lets each start slide to its own place (1.6 m on a 6 s seabed window of the
 # sample from the navigation's start)
 STRIDE = 4  # px: the depth maps are sampled every STRIDE-th pixel each way
+THIN_EVERY = 16  # frames' points gathered before a group's points are thinned to one per TSDF voxel again
 
 
 def frame_groups(sparse: SparseModel, names: list[str]) -> list[list[int]]:
@@ -55,9 +56,14 @@ def _back_project(depth: np.ndarray, K: np.ndarray, world_from_view: np.ndarray)
     return (world_from_view[:3, :3] @ (rays * z[ok]) + world_from_view[:3, 3:4]).T
 
 
-def _cloud(points: list[np.ndarray], voxel: float) -> o3d.geometry.PointCloud:
+def _thinned(points: list[np.ndarray], voxel: float) -> list[np.ndarray]:
+    """The points as one array, one per voxel: a group's surface, whose size follows the area seen, not the frames."""
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.vstack(points) if points else np.zeros((0, 3))))
-    return cloud.voxel_down_sample(voxel)
+    return [np.asarray(cloud.voxel_down_sample(voxel).points)]
+
+
+def _cloud(points: list[np.ndarray], voxel: float) -> o3d.geometry.PointCloud:
+    return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(_thinned(points, voxel)[0]))
 
 
 def _icp(source: o3d.geometry.PointCloud, target: o3d.geometry.PointCloud, start: np.ndarray):
@@ -91,7 +97,10 @@ def tie_groups(images: ImageSet, sparse: SparseModel, config: ReconstructConfig)
     def collect(i: int, views: list) -> None:
         if views:
             depth, _, world_from_view = views[0]
-            points[group_of[i]].append(_back_project(depth, depths.K, world_from_view))
+            group = points[group_of[i]]
+            group.append(_back_project(depth, depths.K, world_from_view))
+            if len(group) >= THIN_EVERY:
+                group[:] = _thinned(group, config.voxel)
 
     depths.each(collect, "tying the SfM groups")
     target = _cloud(points[0], config.voxel)
