@@ -8,6 +8,8 @@ from __future__ import annotations
 import numpy as np
 import open3d as o3d
 
+from auvpost.geometry import apply_transform
+from auvpost.meshes import placement_error
 from auvpost.photogrammetry.config import ReconstructConfig
 from auvpost.photogrammetry.dense import FrameDepths
 from auvpost.photogrammetry.images import ImageSet
@@ -56,14 +58,10 @@ def _back_project(depth: np.ndarray, K: np.ndarray, world_from_view: np.ndarray)
     return (world_from_view[:3, :3] @ (rays * z[ok]) + world_from_view[:3, 3:4]).T
 
 
-def _thinned(points: list[np.ndarray], voxel: float) -> list[np.ndarray]:
-    """The points as one array, one per voxel: a group's surface, whose size follows the area seen, not the frames."""
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.vstack(points) if points else np.zeros((0, 3))))
-    return [np.asarray(cloud.voxel_down_sample(voxel).points)]
-
-
 def _cloud(points: list[np.ndarray], voxel: float) -> o3d.geometry.PointCloud:
-    return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(_thinned(points, voxel)[0]))
+    """The points, one per voxel: a group's surface, whose size follows the area seen, not the frames."""
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.vstack(points) if points else np.zeros((0, 3))))
+    return cloud.voxel_down_sample(voxel)
 
 
 def _icp(source: o3d.geometry.PointCloud, target: o3d.geometry.PointCloud, start: np.ndarray):
@@ -75,11 +73,6 @@ def _icp(source: o3d.geometry.PointCloud, target: o3d.geometry.PointCloud, start
             o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=30))
         transform = np.asarray(result.transformation)
     return transform, float(result.fitness)
-
-
-def _rms_move(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    """RMS distance between the points moved by a and by b."""
-    return float(np.sqrt(np.mean(np.sum((points @ (a[:3, :3] - b[:3, :3]).T + a[:3, 3] - b[:3, 3]) ** 2, axis=1))))
 
 
 def tie_groups(images: ImageSet, sparse: SparseModel, config: ReconstructConfig) -> tuple[SparseModel, dict]:
@@ -100,7 +93,7 @@ def tie_groups(images: ImageSet, sparse: SparseModel, config: ReconstructConfig)
             group = points[group_of[i]]
             group.append(_back_project(depth, depths.K, world_from_view))
             if len(group) >= THIN_EVERY:
-                group[:] = _thinned(group, config.voxel)
+                group[:] = [np.asarray(_cloud(group, config.voxel).points)]
 
     depths.each(collect, "tying the SfM groups")
     target = _cloud(points[0], config.voxel)
@@ -112,18 +105,19 @@ def tie_groups(images: ImageSet, sparse: SparseModel, config: ReconstructConfig)
         target.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=4 * config.voxel, max_nn=30))
         transform, overlap = _icp(source, target, np.eye(4))
         p = np.asarray(source.points)
+        tied_p = apply_transform(transform, p)
         spread = 0.0
         for shift in np.vstack([np.eye(3), -np.eye(3)]) * TIE_GATES[0] / 2:
             start = np.eye(4)
             start[:3, 3] = shift
-            spread = max(spread, _rms_move(p, _icp(source, target, start)[0], transform))
-        moved = _rms_move(p, transform, np.eye(4))
+            other = _icp(source, target, start)[0] @ np.linalg.inv(transform)  # from this tie to that start's
+            spread = max(spread, placement_error(tied_p, other)["placement_error_m"])
+        move = placement_error(p, transform)
         # one minimum, enough surface in common, and a move within the navigation's own σ
-        tied = spread <= AGREE and overlap >= MIN_TIE_OVERLAP and moved <= config.prior_sigma
-        angle = np.degrees(np.arccos(np.clip((np.trace(transform[:3, :3]) - 1) / 2, -1, 1)))
-        report["ties"].append({"frames": len(groups[g]), "overlap": round(overlap, 3), "spread_m": round(spread, 4),
-                               "tied": bool(tied),
-                               "moved_m": round(moved, 4), "turned_deg": round(float(angle), 3)})
+        tied = spread <= AGREE and overlap >= MIN_TIE_OVERLAP and move["placement_error_m"] <= config.prior_sigma
+        report["ties"].append({"frames": len(groups[g]), "overlap": round(overlap, 3), "spread_m": spread,
+                               "tied": bool(tied), "moved_m": move["placement_error_m"],
+                               "turned_deg": move["placement_error_deg"]})
         if tied:
             sparse = sparse.frames_moved({names[i] for i in groups[g]}, transform)
             target += source.transform(transform)  # later groups tie to this one too

@@ -180,9 +180,10 @@ def _identify_set(s: CpSet, prior: Prior, predicted: np.ndarray, world_from_rect
     gate = prior.gate(s, cfg.prior_k)
     allowed = _within_gate(cloud, predicted, gate / cfg.prior_k, cfg.prior_k)
     rotation = (np.linalg.inv(prior.world_from_object) @ world_from_rect)[:3, :3]  # object ← camera, from the prior
-    if prior.appearance is not None:
-        patches = cloud.patches(np.arange(len(cloud.points)), image_turn(rotation), cfg.stereo)
-        allowed &= _looks_alike(patches, s, prior.appearance, cfg.track_min_ncc)
+    if prior.appearance is not None:  # only the points some CP's gate admits need their appearance
+        near = np.flatnonzero(allowed.any(axis=1))
+        patches = cloud.patches(near, image_turn(rotation), cfg.stereo)
+        allowed[near] &= _looks_alike(patches, s, prior.appearance, cfg.track_min_ncc)
     cand = np.flatnonzero(allowed.any(axis=1))
     if len(cand) < 3:
         res.reason = "fewer than 3 stereo points near the CPs"
