@@ -7,10 +7,10 @@ planner against two baselines, over five seeds, each view really scanned against
 Per seed (3–7: the blocks' places and headings and the seabed vary with it), the start map is the one
 `auvpost map` builds from a simulated MBES survey of the scene (from above at 15 m altitude, so the blocks' sides
 are mostly unseen). Planners, each from that map and stopping by its own criterion (no truth in the loop):
-- nbv: `plan scan`'s defaults (w_d 0.1, w_f 0.8, w_ct 0.1), which stop when the best view would reveal less than
-  a tenth of what the first one would;
-- nbv_near: the same loop with a stronger distance term (w_d 0.4, w_f 0.5, w_ct 0.1; chosen on seeds 3 and 4);
-- frontier: the defaults without the contour term (w_d 0.1, w_f 0.9, w_ct 0);
+- nbv: `plan scan`'s defaults (views sampled first in the band 2 m beyond the safety distance, w_d 0.4, w_f 0.5,
+  w_ct 0.1), which stop when no view, in the band or anywhere, would reveal a tenth of what the first one would;
+- frontier: the defaults without the contour term (w_f 0.6, w_ct 0);
+- nbv_region: the defaults before the band (views sampled over the whole region, w_d 0.1, w_f 0.8, w_ct 0.1);
 - orbit: around each block in turn, a circle at the safety distance from its corners at mid-height, a view every
   45° looking at the block's centre (views nearer than the safety distance to another block's box dropped; its
   legs are not checked against the other blocks, which only favours it).
@@ -44,7 +44,8 @@ DATA = REPO / "benchmarks" / "data"
 SEEDS = (3, 4, 5, 6, 7)
 VIEWS_BUDGET = 10
 LENGTH_BUDGET = 300.0  # m
-WEIGHTS = {"nbv": {}, "nbv_near": {"w_d": 0.4, "w_f": 0.5, "w_ct": 0.1}, "frontier": {"w_d": 0.1, "w_f": 0.9, "w_ct": 0.0}}
+WEIGHTS = {"nbv": {}, "frontier": {"w_d": 0.4, "w_f": 0.6, "w_ct": 0.0},
+           "nbv_region": {"band": 0.0, "w_d": 0.1, "w_f": 0.8, "w_ct": 0.1}}
 ORBIT_VIEWS = 8
 
 

@@ -74,9 +74,11 @@ class ScanConfig:
     max_views: int = 40
     min_gain: float = 0.1  # stop when the best view would reveal less than this share of the first one's unknown
     # (0: only max_views stops the loop)
-    w_d: float = 0.1  # distance term weight (near is better; 0.4 with w_f 0.5 covers more per metre in closed loop,
-    # but made a worse single-block mission: benchmarks/bench_nbv.py, docs/benchmarks.md)
-    w_f: float = 0.8  # frontier: unknown voxels revealed
+    band: float = 2.0  # m beyond the safety distance where views are sampled first (the whole region when none
+    # there is worth it; 0: the whole region from the start): tuned on breakwater seeds 3-4 over 2/4/6 m
+    # (benchmarks/bench_nbv.py)
+    w_d: float = 0.4  # distance term weight (near is better): tuned with band on seeds 3-4
+    w_f: float = 0.5  # frontier: unknown voxels revealed
     w_ct: float = 0.1  # contour following: occupied surface seen
     rays_h: int = 48  # scanner rays per view, horizontal × vertical
     rays_v: int = 32
@@ -84,7 +86,7 @@ class ScanConfig:
 
     def __post_init__(self) -> None:
         check_options(self, positive=("resolution", "candidates", "max_views", "rays_h", "rays_v"),
-                      non_negative=("safety_distance", "turn_radius", "w_d", "w_f", "w_ct", "min_gain"))
+                      non_negative=("safety_distance", "turn_radius", "band", "w_d", "w_f", "w_ct", "min_gain"))
 
 
 @dataclass

@@ -1,7 +1,9 @@
 """`plan scan`: next-best-view 3D scanning of a tall object (Palomeras et al. 2019, ALGORITHMS.md §3).
 
 Candidate viewpoints are sampled in free water at least the safety distance from anything occupied or hidden
-under a known surface; each is scored by casting the scanner's rays through the current map:
+under a known surface, first in the band just beyond it (where a view sees the structure's faces from nearest),
+over the whole region when nothing in the band is worth a view; each is scored by casting the scanner's rays
+through the current map:
 
     u_i = (d_i w_d + f_i / max(f) w_f + ct_i / max(ct) w_ct) · ol_i
 
@@ -27,7 +29,8 @@ from auvpost.planning.dubins import route
 from auvpost.planning.mission import Action, Mission, MissionElement, Motion
 from auvpost.planning.raycast import dda_axis, dda_start
 
-UNKNOWN, FREE, OCCUPIED, PREDICTED = 0, 1, 2, 3  # PREDICTED: unknown, but a planned view will have seen it
+UNKNOWN, FREE, OCCUPIED, PREDICTED, PREDICTED_SIDE = 0, 1, 2, 3, 4  # PREDICTED: unknown, but a planned view will
+# have seen it; PREDICTED_SIDE: where a planned view's ray will meet a structure's unseen side
 MIN_OVERLAP = 0.1  # share of a view's rays that should land on known surface (registration of the scan)
 
 
@@ -39,6 +42,7 @@ class ScanGrid:
     origin: np.ndarray  # world corner of voxel [0, 0, 0]
     resolution: float
     clearance: np.ndarray = field(default=None)  # m from any point of a voxel to the nearest unsafe voxel (at least)
+    hidden: np.ndarray = field(default=None)  # bool: not known, under a known surface of its column (inside a structure)
 
     @classmethod
     def of(cls, vm: VoxelMap, lo: np.ndarray, hi: np.ndarray) -> ScanGrid:
@@ -63,7 +67,8 @@ class ScanGrid:
     def update_clearance(self) -> None:
         occ = self.state == OCCUPIED
         below_top = np.flip(np.maximum.accumulate(np.flip(occ, axis=2), axis=2), axis=2)  # under an occupied voxel
-        unsafe = occ | (below_top & ((self.state == UNKNOWN) | (self.state == PREDICTED)))
+        self.hidden = below_top & ~occ & (self.state != FREE)
+        unsafe = occ | self.hidden
         # conservative for any point of a voxel: centre-to-centre distance less two half diagonals
         self.clearance = ndimage.distance_transform_edt(~unsafe) * self.resolution - self.resolution * np.sqrt(3)
 
@@ -91,9 +96,11 @@ def scanner_directions(yaw: float, pitch: float, config: PlanConfig) -> np.ndarr
 
 
 @numba.njit(cache=True)
-def _cast(state, origin, res, eye, dirs, max_range, stamp, mark, reveal):
+def _cast(state, hidden, origin, res, eye, dirs, max_range, stamp, mark, reveal):
     """(unknown voxels revealed, occupied voxels seen, rays ending on occupied) of one view; unknown voxels do not
-    stop a ray. With reveal, the unknown voxels crossed become PREDICTED (the offline prediction of a scan)."""
+    stop a ray, so a view facing a structure counts the unknown volume under its top. With reveal (the offline
+    prediction of a scan) the unknown voxels crossed become PREDICTED, and the first hidden one (under a known top)
+    PREDICTED_SIDE, which stops later rays as the side a real scan would have met there does."""
     n0, n1, n2 = state.shape
     unknown, surface, landed = 0, 0, 0
     for r in range(dirs.shape[0]):
@@ -111,12 +118,17 @@ def _cast(state, origin, res, eye, dirs, max_range, stamp, mark, reveal):
                     surface += 1
                 landed += 1
                 break
+            if s == 4:
+                break
             if s == 0:
                 if stamp[i, j, k] != mark:
                     stamp[i, j, k] = mark
                     unknown += 1
                 if reveal:
                     state[i, j, k] = 3
+            if reveal and hidden[i, j, k]:
+                state[i, j, k] = 4
+                break
             a = dda_axis(t_max)
             t = t_max[a]
             idx[a] += step[a]
@@ -201,7 +213,7 @@ class NextBestView:
     def measure(self, eye: np.ndarray, yaw: float, pitch: float, *, reveal: bool = False) -> tuple[int, int, int]:
         self.mark += 1
         dirs = scanner_directions(yaw, pitch, self.config)
-        return _cast(self.grid.state, self.grid.origin, self.grid.resolution, np.asarray(eye, float), dirs,
+        return _cast(self.grid.state, self.grid.hidden, self.grid.origin, self.grid.resolution, np.asarray(eye, float), dirs,
                      self.config.sensors.scanner_range, self.stamp, self.mark, reveal)
 
     def aim(self, eye: np.ndarray) -> tuple[float, float]:
@@ -211,16 +223,22 @@ class NextBestView:
         pitch = np.clip(np.arctan2(t[2], np.hypot(t[0], t[1])), -np.pi / 4, np.pi / 4)
         return float(np.arctan2(t[1], t[0])), float(pitch)
 
-    def candidates(self) -> list[tuple[np.ndarray, float, float]]:
+    def candidates(self, *, band: bool) -> list[tuple[np.ndarray, float, float]]:
+        """Viewpoints in free water, at least the safety distance from anything unsafe; with band, also at most
+        `scan.band` beyond it (where a view sees the structure's faces from nearest)."""
         sc, safety = self.config.scan, self.config.scan.safety_distance
         lo, hi = self.grid.origin, self.grid.origin + np.array(self.grid.state.shape) * self.grid.resolution
+        farthest = safety + sc.band if band else np.inf
         out = []
         tries = 0
         while len(out) < sc.candidates and tries < 50 * sc.candidates:
             tries += 1
             p = self.rng.uniform(lo, hi)
+            if p[2] < self.ground_z:
+                continue
             # a voxel of margin: the view's own scan may show a surface a little nearer than the map did
-            if p[2] < self.ground_z or self.grid.clearance_at(p[None])[0] < safety + self.grid.resolution:
+            clearance = self.grid.clearance_at(p[None])[0]
+            if clearance < safety + self.grid.resolution or clearance > farthest:
                 continue
             if np.min(np.linalg.norm(self.targets - p, axis=1)) > self.config.sensors.scanner_range:
                 continue
@@ -284,10 +302,20 @@ class NextBestView:
         path = route(poses, radius, spacing)
         return path if g.clearance_at(path).min() >= floor else None
 
+    def reachable(self, here: np.ndarray, heading: float, ranked: list[View]) -> tuple[View, np.ndarray] | None:
+        """The best of the ten best views that sees something and has a safe leg, with its leg."""
+        for view in ranked[:10]:
+            if view.frontier == 0 and view.contour == 0:
+                return None
+            path = self.leg(here, heading, view)
+            if path is not None:
+                return view, path
+        return None
+
     def run(self, start: np.ndarray, heading: float, observe: Callable[[View], None],
             coverage: Callable[[], float] | None = None) -> tuple[list[View], list[np.ndarray], list[ScanRecord]]:
-        """Views until the best candidate would reveal less than min_gain of what the best first one would, or
-        max_views. `coverage` (a score in simulation) is only recorded after each view: nothing the loop decides
+        """Views until the best candidate, near the structure or anywhere, would reveal less than min_gain of what
+        the best first one would, or max_views. `coverage` (a score in simulation) is only recorded after each view: nothing the loop decides
         depends on it."""
         sc = self.config.scan
         here, h = np.asarray(start, float), float(heading)
@@ -295,18 +323,16 @@ class NextBestView:
         history = [ScanRecord(0, 0.0, coverage() if coverage else None, 0)]
         first_gain = None
         while len(views) < sc.max_views:
-            ranked = self.score(here, self.candidates())
-            gain = max((v.frontier for v in ranked), default=0)
-            first_gain = gain if first_gain is None else first_gain
-            if gain == 0 or gain < sc.min_gain * first_gain:
-                break  # diminishing returns: no view left would reveal much of the unknown
             chosen = None
-            for view in ranked[:10]:
-                if view.frontier == 0 and view.contour == 0:
-                    break
-                path = self.leg(here, h, view)
-                if path is not None:
-                    chosen = (view, path)
+            # the whole region only when the band near the structure has nothing left
+            for band in (True, False) if sc.band > 0 else (False,):
+                ranked = self.score(here, self.candidates(band=band))
+                gain = max((v.frontier for v in ranked), default=0)
+                first_gain = first_gain or gain
+                if gain == 0 or gain < sc.min_gain * first_gain:
+                    continue  # diminishing returns: no view here would reveal much of the unknown
+                chosen = self.reachable(here, h, ranked)
+                if chosen is not None:
                     break
             if chosen is None:
                 break
@@ -349,7 +375,8 @@ def scan_setup(vm, regions: list[dict], pc: PlanConfig) -> tuple[NextBestView, n
 
 def predicted_observer(nbv: NextBestView) -> Callable[[View], None]:
     """Offline planning: a view marks the unknown voxels its rays would cross as PREDICTED (still unknown, so still
-    unsafe under a surface, but no longer frontier: the next view looks elsewhere)."""
+    unsafe under a surface, but no longer frontier: the next view looks elsewhere), each ray up to the structure's
+    side it would meet (PREDICTED_SIDE), behind which the structure's inside stays unknown."""
     def observe(view: View) -> None:
         nbv.measure(view.position, view.yaw, view.pitch, reveal=True)
     return observe
