@@ -42,7 +42,7 @@ class ScanGrid:
     origin: np.ndarray  # world corner of voxel [0, 0, 0]
     resolution: float
     clearance: np.ndarray = field(default=None)  # m from any point of a voxel to the nearest unsafe voxel (at least)
-    hidden: np.ndarray = field(default=None)  # bool: not known, under a known surface of its column (inside a structure)
+    hidden: np.ndarray = field(default=None)  # bool: not known, under a known surface of its column (a structure)
 
     @classmethod
     def of(cls, vm: VoxelMap, lo: np.ndarray, hi: np.ndarray) -> ScanGrid:
@@ -213,7 +213,8 @@ class NextBestView:
     def measure(self, eye: np.ndarray, yaw: float, pitch: float, *, reveal: bool = False) -> tuple[int, int, int]:
         self.mark += 1
         dirs = scanner_directions(yaw, pitch, self.config)
-        return _cast(self.grid.state, self.grid.hidden, self.grid.origin, self.grid.resolution, np.asarray(eye, float), dirs,
+        g = self.grid
+        return _cast(g.state, g.hidden, g.origin, g.resolution, np.asarray(eye, float), dirs,
                      self.config.sensors.scanner_range, self.stamp, self.mark, reveal)
 
     def aim(self, eye: np.ndarray) -> tuple[float, float]:
@@ -315,8 +316,8 @@ class NextBestView:
     def run(self, start: np.ndarray, heading: float, observe: Callable[[View], None],
             coverage: Callable[[], float] | None = None) -> tuple[list[View], list[np.ndarray], list[ScanRecord]]:
         """Views until the best candidate, near the structure or anywhere, would reveal less than min_gain of what
-        the best first one would, or max_views. `coverage` (a score in simulation) is only recorded after each view: nothing the loop decides
-        depends on it."""
+        the best first one would, or max_views. `coverage` (a score in simulation) is only recorded after each
+        view: nothing the loop decides depends on it."""
         sc = self.config.scan
         here, h = np.asarray(start, float), float(heading)
         views, legs, length = [], [], 0.0
