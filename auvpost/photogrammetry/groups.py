@@ -5,6 +5,8 @@ points of two passes are different samples of the surfaces; the dense depth is t
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import open3d as o3d
 
@@ -13,7 +15,7 @@ from auvpost.meshes import placement_error
 from auvpost.photogrammetry.config import ReconstructConfig
 from auvpost.photogrammetry.dense import FrameDepths
 from auvpost.photogrammetry.images import ImageSet
-from auvpost.photogrammetry.sfm import SparseModel
+from auvpost.photogrammetry.sfm import SparseModel, frame_name
 
 TIE_GATES = (0.2, 0.08, 0.04)  # m: ICP's correspondence distance, coarse to fine (the navigation's error between two
 # passes is about 10 cm over 10 s on the simulated dives; the last gate is two TSDF voxels)
@@ -30,7 +32,7 @@ THIN_EVERY = 16  # frames' points gathered before a group's points are thinned t
 def frame_groups(sparse: SparseModel, names: list[str]) -> list[list[int]]:
     """The registered frames (indices into names) joined by the SfM points they share, largest group first."""
     index = {n: i for i, n in enumerate(names)}
-    by_image = {im.image_id: index.get(im.name.split("/", 1)[-1]) for im in sparse.reconstruction.images.values()}
+    by_image = {im.image_id: index.get(frame_name(im.name)) for im in sparse.reconstruction.images.values()}
     parent = list(range(len(names)))
 
     def root(a: int) -> int:
@@ -83,7 +85,7 @@ def tie_groups(images: ImageSet, sparse: SparseModel, config: ReconstructConfig)
     report: dict = {"groups": [len(g) for g in groups], "ties": []}
     if len(groups) < 2:
         return sparse, report
-    depths = FrameDepths(images, sparse, config)
+    depths = FrameDepths(images, sparse, replace(config, right_depth=False))  # the tie uses the left depth alone
     group_of = {i: g for g, members in enumerate(groups) for i in members}
     points: list[list[np.ndarray]] = [[] for _ in groups]
 
@@ -96,13 +98,14 @@ def tie_groups(images: ImageSet, sparse: SparseModel, config: ReconstructConfig)
                 group[:] = [np.asarray(_cloud(group, config.voxel).points)]
 
     depths.each(collect, "tying the SfM groups")
+    normals = o3d.geometry.KDTreeSearchParamHybrid(radius=4 * config.voxel, max_nn=30)
     target = _cloud(points[0], config.voxel)
+    target.estimate_normals(normals)
     for g in range(1, len(groups)):
         source = _cloud(points[g], config.voxel)
         if len(source.points) == 0 or len(target.points) == 0:
             report["ties"].append({"frames": len(groups[g]), "overlap": 0.0, "tied": False})
             continue
-        target.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=4 * config.voxel, max_nn=30))
         transform, overlap = _icp(source, target, np.eye(4))
         p = np.asarray(source.points)
         tied_p = apply_transform(transform, p)
@@ -121,4 +124,5 @@ def tie_groups(images: ImageSet, sparse: SparseModel, config: ReconstructConfig)
         if tied:
             sparse = sparse.frames_moved({names[i] for i in groups[g]}, transform)
             target += source.transform(transform)  # later groups tie to this one too
+            target.estimate_normals(normals)
     return sparse, report

@@ -46,7 +46,7 @@ class SparseModel:
         rec = pycolmap.Reconstruction(self.reconstruction)
         frames, points = set(), set()
         for im in rec.images.values():
-            if im.name.split("/", 1)[-1] in names:
+            if frame_name(im.name) in names:
                 frames.add(im.frame_id)
                 points.update(p.point3D_id for p in im.points2D if p.has_point3D())
         current_from_new = np.linalg.inv(transform)
@@ -65,6 +65,11 @@ class SparseModel:
 _MODELS = {"plumb_bob": ("OPENCV", 4, "FULL_OPENCV", 8), "rational_polynomial": ("FULL_OPENCV", 8, "FULL_OPENCV", 8),
            "equidistant": ("OPENCV_FISHEYE", 4, "OPENCV_FISHEYE", 4)}
 _ALIASES = {"": "plumb_bob", "radtan": "plumb_bob", "fisheye": "equidistant"}
+
+
+def frame_name(image_name: str) -> str:
+    """The frame (ImageSet name) a COLMAP image belongs to: 'left/NAME' and 'right/NAME' are both frame NAME."""
+    return image_name.split("/", 1)[-1]
 
 
 def colmap_camera(cal) -> pycolmap.Camera:
@@ -308,7 +313,7 @@ def _sparse_model(rec: pycolmap.Reconstruction, images: int, seconds: dict[str, 
         if im.has_pose and im.name.startswith("left/"):
             m = np.eye(4)
             m[:3, :4] = _cam_from_world(im).matrix()
-            poses[im.name[5:]] = np.linalg.inv(m)
+            poses[frame_name(im.name)] = np.linalg.inv(m)
     return SparseModel(rec, poses, rec.num_reg_images(), images, seconds, metric=metric)
 
 
@@ -377,7 +382,7 @@ def _posed_reconstruction(db: Path, images: ImageSet) -> pycolmap.Reconstruction
         by_id = {im.image_id: im for im in database.read_all_images()}
         for frame in database.read_all_frames():
             left = next(by_id[d.id].name for d in frame.data_ids if by_id[d.id].name.startswith("left/"))
-            cam_from_world = np.linalg.inv(images.world_from_left[index[left[5:]]])
+            cam_from_world = np.linalg.inv(images.world_from_left[index[frame_name(left)]])
             frame.rig_from_world = pycolmap.Rigid3d(pycolmap.Rotation3d(cam_from_world[:3, :3]), cam_from_world[:3, 3])
             rec.add_frame(frame)
         for image in by_id.values():
