@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 
 from auvpost.errors import check_options
-from auvpost.vision.stereo import StereoSettings
+from auvpost.vision.settings import StereoSettings
 
 
 class Method(StrEnum):
