@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import gc
 import json
 import logging
 import sys
@@ -613,7 +614,12 @@ def plan_check(
 
 
 def main() -> None:
-    app()
+    try:
+        app()
+    finally:
+        # the process ends here: what it holds is left to the operating system instead of being collected object by
+        # object at shutdown (numba's dispatchers and LLVM's modules: 0.5-1 s of a fresh `auvpost map`)
+        gc.freeze()
 
 
 if __name__ == "__main__":

@@ -15,8 +15,10 @@ from auvpost.referencing.frame import FrameResult, in_view
 from auvpost.referencing.sets import CpSet
 from auvpost.vision.stereo import Rectifier
 
-WRONG_PIXELS = 3.0  # px: an identified stereo point whose image lies farther than this from the true CP's image (or
-# which lies nearer to another CP) is another feature: a wrong identification; a depth error is not one
+WRONG_ANGLE = 0.0066  # rad: an identified stereo point whose direction from the left camera lies farther than this
+# from the true CP's (or which lies nearer to another CP) is another feature: a wrong identification; a depth error is
+# not one. 3 px on the default 640 × 480 rig (f = 457 px), where the rule was set; an angle, so that the same physical
+# offset counts the same on a finer rig (6 px at 1280 × 960, f = 914 px)
 
 
 @dataclass
@@ -72,9 +74,17 @@ def _stats(values: list[float]) -> dict[str, float] | None:
             "max": round(float(v.max()), 4), "n": int(v.size)}
 
 
-def _pixel(rect: Rectifier, p: np.ndarray) -> np.ndarray:
+def _pixel(K: np.ndarray, p: np.ndarray) -> np.ndarray:
     """Rectified left image position of a point of the rectified left frame."""
-    return rect.K[:2, :2] @ (p[:2] / p[2]) + rect.K[:2, 2]
+    return K[:2, :2] @ (p[:2] / p[2]) + K[:2, 2]
+
+
+def wrong_identification(K: np.ndarray, point: np.ndarray, true_point: np.ndarray, nearest_other: float) -> bool:
+    """Whether an identified stereo point (rectified left frame, K its camera) is another feature than the CP truly
+    at true_point, nearest_other (m) from the model's nearest other CP: off its direction by more than WRONG_ANGLE,
+    or nearer to another CP; an error along the viewing ray (depth) is the stereo's, not a wrong identification."""
+    return bool(np.linalg.norm(_pixel(K, point) - _pixel(K, true_point)) > WRONG_ANGLE * K[0, 0]
+                or np.linalg.norm(point - true_point) > 0.5 * nearest_other)
 
 
 def _nearest_other(points: np.ndarray) -> np.ndarray:
@@ -125,10 +135,8 @@ def frame_row(res: FrameResult, truth: Truth | None, sets: list[CpSet], rect: Re
                 if res.identified:
                     true_pts = apply_transform(rect_from_body @ np.linalg.inv(world_from_body) @ w_obj, s.points)
                     near = _nearest_other(s.points)
-                    row["wrong_identifications"] = int(sum(
-                        np.linalg.norm(_pixel(rect, p) - _pixel(rect, true_pts[i])) > WRONG_PIXELS
-                        or np.linalg.norm(p - true_pts[i]) > 0.5 * near[i]
-                        for i, p in res.identified.items()))
+                    row["wrong_identifications"] = sum(wrong_identification(rect.K, p, true_pts[i], near[i])
+                                                       for i, p in res.identified.items())
     return {k: (round(float(v), 5) if isinstance(v, (float, np.floating)) else v) for k, v in row.items()}
 
 
