@@ -107,7 +107,8 @@ def shortfalls(row: dict, d: Dive) -> list[str]:
     if not row["detection_error_m"] <= 0.5:
         out.append(f"detection {row['detection_error_m']:.2f} m > 0.5 m")
     if row["wrong_identifications"]:
-        out.append(f"{row['wrong_identifications']} wrong identifications")
+        n = row["wrong_identifications"]
+        out.append(f"{n} wrong identification{'s' if n != 1 else ''}")
     if row["frames_with_4_cps"]:  # the referencing bars hold where a CP model was in view
         if row["referenced_share"] is None or row["referenced_share"] < 0.8:
             out.append("referenced < 80 %")
