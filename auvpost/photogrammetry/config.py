@@ -31,7 +31,8 @@ class ReconstructConfig:
     # "detected": every object the map found) and crop the model to it
     frame: DeliveryFrame = DeliveryFrame.MAP  # object: the model in the frame of the object `reference` referenced
     # (this object, else the one in the most frames), placed through the referenced frames' CP fits
-    region_margin: float = 1.0  # m around the object's box for the image selection
+    region_margin: float = 1.0  # m around the object's box: an image that sees any of it within max_depth is kept,
+    # and the model is cropped to it
     blur_ratio: float = 0.35  # drop an image whose sharpness (variance of the Laplacian) is below this × the median
     # of the 9 images around it in time
     empty_std: float = 4.0  # drop an image whose grey-level σ is below this (nothing in view)

@@ -45,15 +45,20 @@ class ImageSet:
         return [self.root / side / n for n in self.names]
 
 
+REGION_SPACING = 0.25  # m between the points of a region that a frame must see one of
+
+
 def _in_region(world_from_cam: np.ndarray, cal: CameraCalibration, lo: np.ndarray, hi: np.ndarray, reach: float) -> bool:
-    """The box's centre is in the image and the box within reach of the camera."""
-    centre = (lo + hi) / 2
-    p = np.linalg.inv(world_from_cam) @ np.append(centre, 1.0)
-    if p[2] <= 0:
-        return False
-    u, v = cal.K[0, 0] * p[0] / p[2] + cal.K[0, 2], cal.K[1, 1] * p[1] / p[2] + cal.K[1, 2]
-    nearest = np.clip(world_from_cam[:3, 3], lo, hi)
-    return 0 <= u < cal.width and 0 <= v < cal.height and np.linalg.norm(nearest - world_from_cam[:3, 3]) <= reach
+    """Some part of the box is in the image within reach (along the ray): a frame that sees only the object's end
+    still photographs it, and leaving it out would leave that end with fewer views than its middle."""
+    axes = [np.linspace(a, b, max(2, int(np.ceil((b - a) / REGION_SPACING)) + 1)) for a, b in zip(lo, hi)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    p = (grid - world_from_cam[:3, 3]) @ world_from_cam[:3, :3]
+    ahead = p[:, 2] > 0
+    u = cal.K[0, 0] * p[ahead, 0] / p[ahead, 2] + cal.K[0, 2]
+    v = cal.K[1, 1] * p[ahead, 1] / p[ahead, 2] + cal.K[1, 2]
+    near = np.linalg.norm(p[ahead], axis=1) <= reach
+    return bool(np.any(near & (u >= 0) & (u < cal.width) & (v >= 0) & (v < cal.height)))
 
 
 def _write(path: Path, img: np.ndarray) -> None:
@@ -96,7 +101,8 @@ def from_dive(log, root: Path, config: ReconstructConfig, *, region: tuple[np.nd
                 continue
             cams = camera_poses(track, body_from_left, np.array([frame.t]), left)
             pose = cams.world_from_camera(0)
-            if region is not None and not _in_region(pose, left, *region, config.max_depth + config.region_margin):
+            if region is not None and not _in_region(pose, left, region[0] - config.region_margin,
+                                                      region[1] + config.region_margin, config.max_depth):
                 outside += 1
                 continue
             name = f"{len(names):06d}.jpg"
