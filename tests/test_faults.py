@@ -117,7 +117,7 @@ def test_killed_reconstruct_leaves_nothing_half_written(tmp_path):
     fast = tmp_path / "fast.yaml"
     # the step's atomicity, not its accuracy: the cheapest settings that still run every stage (SfM, dense, texture)
     fast.write_text(yaml.safe_dump({"reconstruct": {"sift_max_features": 1024, "sift_first_octave": 0,
-                                                    "spatial_neighbors": 10, "sgbm_all_paths": False,
+                                                    "spatial_neighbors": 10, "sgbm_mode": "three_way",
                                                     "motion_stereo": False, "right_depth": False,
                                                     "target_triangles": 20000, "texture_size": 512}}))
     command = _command("reconstruct", SAMPLE, "--start", "150", "--stop", "154", "--config", fast)

@@ -16,6 +16,15 @@ class Mapper(StrEnum):
     GLOBAL = "global"
 
 
+class SgbmMode(StrEnum):
+    """How SGBM aggregates its matching cost: along 8 paths in two passes (OpenCV's MODE_HH), 5 paths in one pass
+    (MODE_SGBM), or the 3-way approximation (MODE_SGBM_3WAY)."""
+
+    EIGHT_PATHS = "eight_paths"
+    FIVE_PATHS = "five_paths"
+    THREE_WAY = "three_way"
+
+
 class DeliveryFrame(StrEnum):
     """Where the model is delivered: the map's (the navigation's world) or the referenced object's own frame."""
 
@@ -75,7 +84,7 @@ class ReconstructConfig:
     # this margin; the far, faint surfaces' ambiguous matches are dropped rather than fused (OpenCV's usual 10)
     sgbm_uniqueness_checked: int = 10  # %: the margin of a single camera's matches, which another view must
     # confirm (`combine_depths`): tuned on the held-out mono dive (25 % there: F@2cm 0.51 against 0.58)
-    sgbm_all_paths: bool = True  # aggregate along all 8 paths (MODE_HH) instead of the 3-way approximation
+    sgbm_mode: SgbmMode = SgbmMode.EIGHT_PATHS  # SGBM's cost aggregation
     tie_groups: bool = True  # frames SfM left in groups with no point in common are moved onto the others by ICP of
     # their dense depth (groups.py): without it a group keeps the navigation's placement relative to the rest
     motion_stereo: bool = True  # a rig: refine each left depth map by SGBM with its neighbour frames' images

@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 import open3d as o3d
 
-from auvpost.photogrammetry.config import ReconstructConfig
+from auvpost.photogrammetry.config import ReconstructConfig, SgbmMode
 from auvpost.photogrammetry.errors import ReconstructionError
 from auvpost.photogrammetry.images import ImageSet
 from auvpost.photogrammetry.sfm import SparseModel, calibration_of_camera, observed_xyz
@@ -37,7 +37,8 @@ def _disparity(sgbm, left: np.ndarray, right: np.ndarray, pad: int) -> np.ndarra
 
 def _sgbm(config: ReconstructConfig, min_disparity: int, disparities: int):
     b = config.sgbm_block
-    mode = cv2.STEREO_SGBM_MODE_HH if config.sgbm_all_paths else cv2.STEREO_SGBM_MODE_SGBM_3WAY
+    mode = {SgbmMode.EIGHT_PATHS: cv2.STEREO_SGBM_MODE_HH, SgbmMode.FIVE_PATHS: cv2.STEREO_SGBM_MODE_SGBM,
+            SgbmMode.THREE_WAY: cv2.STEREO_SGBM_MODE_SGBM_3WAY}[config.sgbm_mode]
     return cv2.StereoSGBM_create(minDisparity=min_disparity, numDisparities=disparities, blockSize=b,
                                  P1=int(config.sgbm_p1 * 3 * b ** 2), P2=int(config.sgbm_p2 * 3 * b ** 2),
                                  uniquenessRatio=config.sgbm_uniqueness, speckleWindowSize=100, speckleRange=2, mode=mode)

@@ -20,7 +20,7 @@ from tests.helpers import assert_clean_error, run_cli
 # the tests' windows at a fraction of the defaults' cost: fewer SIFT features, found at the images' own size (no 2×
 # upsampling first), SGBM's 3-way aggregation (not all 8 paths), a smaller mesh and texture; the dense defaults run
 # in tests/report (the inspection pipeline), all the defaults in `make demo`
-FAST = {"reconstruct": {"sift_max_features": 2048, "sift_first_octave": 0, "sgbm_all_paths": False,
+FAST = {"reconstruct": {"sift_max_features": 2048, "sift_first_octave": 0, "sgbm_mode": "three_way",
                         "spatial_neighbors": 10, "target_triangles": 40000, "texture_size": 1024}}
 
 
