@@ -82,8 +82,10 @@ class ReconstructConfig:
     sgbm_p2: float = 24.0  # neighbours, and any larger one (OpenCV's usual 8 and 32 flatten the textured surfaces)
     sgbm_uniqueness: int = 25  # %: a disparity is kept only where its cost beats every other (beyond ±1 px) by
     # this margin; the far, faint surfaces' ambiguous matches are dropped rather than fused (OpenCV's usual 10)
-    sgbm_uniqueness_checked: int = 10  # %: the margin of a single camera's matches, which another view must
-    # confirm (`combine_depths`): tuned on the held-out mono dive (25 % there: F@2cm 0.51 against 0.58)
+    sgbm_uniqueness_checked: int = 0  # %: the margin of a single camera's matches, which another view must
+    # confirm (`combine_depths`): that check, not the margin, rejects the ambiguous ones. Tuned on two mono dives
+    # (manifold seeds 5 and 8): F@2cm 25 % 0.51, 10 % 0.58 on seed 5; 10 → 0 % 0.631 → 0.657 (seed 5) and
+    # 0.609 → 0.632 (seed 8)
     sgbm_mode: SgbmMode = SgbmMode.EIGHT_PATHS  # SGBM's cost aggregation
     tie_groups: bool = True  # frames SfM left in groups with no point in common are moved onto the others by ICP of
     # their dense depth (groups.py): without it a group keeps the navigation's placement relative to the rest

@@ -52,7 +52,7 @@ def test_a_mono_dive_is_metric_from_the_navigation(mono_dive, window, tmp_path):
     assert not m["stereo"] and m["metric_scale"] and m["registered_share"] >= 0.95
     assert m["scale_reference"] == "truth" and m["scale_error"] < 0.01, m["scale_error"]
     # the vertical faces, seen at grazing angles by one forward-moving camera, are where the model is incomplete:
-    # 0.61 here (the goal is 0.7; the same dive with the stereo rig makes 0.75)
+    # 0.63 here (the goal is 0.7; the same dive with the stereo rig makes 0.75)
     assert m["fscore"]["0.02"] >= 0.55 and m["accuracy_median_m"] < 0.01, m["fscore"]
 
 
