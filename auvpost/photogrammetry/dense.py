@@ -26,6 +26,9 @@ MIN_DEPTH_PIXELS = 2000  # fewer valid depths: the pair adds nothing
 NEAR_MARGIN = 0.8  # motion stereo searches down to this × the nearest depth of the reference station (the rig's, or
 # its SfM points')
 
+SGBM_MODES = {SgbmMode.EIGHT_PATHS: cv2.STEREO_SGBM_MODE_HH, SgbmMode.FIVE_PATHS: cv2.STEREO_SGBM_MODE_SGBM,
+              SgbmMode.THREE_WAY: cv2.STEREO_SGBM_MODE_SGBM_3WAY}
+
 
 def _disparity(sgbm, left: np.ndarray, right: np.ndarray, pad: int) -> np.ndarray:
     """SGBM disparity (px) of a rectified pair. Both images are padded on the left by the disparity range first,
@@ -37,11 +40,10 @@ def _disparity(sgbm, left: np.ndarray, right: np.ndarray, pad: int) -> np.ndarra
 
 def _sgbm(config: ReconstructConfig, min_disparity: int, disparities: int):
     b = config.sgbm_block
-    mode = {SgbmMode.EIGHT_PATHS: cv2.STEREO_SGBM_MODE_HH, SgbmMode.FIVE_PATHS: cv2.STEREO_SGBM_MODE_SGBM,
-            SgbmMode.THREE_WAY: cv2.STEREO_SGBM_MODE_SGBM_3WAY}[config.sgbm_mode]
     return cv2.StereoSGBM_create(minDisparity=min_disparity, numDisparities=disparities, blockSize=b,
                                  P1=int(config.sgbm_p1 * 3 * b ** 2), P2=int(config.sgbm_p2 * 3 * b ** 2),
-                                 uniquenessRatio=config.sgbm_uniqueness, speckleWindowSize=100, speckleRange=2, mode=mode)
+                                 uniquenessRatio=config.sgbm_uniqueness, speckleWindowSize=100, speckleRange=2,
+                                 mode=SGBM_MODES[config.sgbm_mode])
 
 
 def _range_per_depth(K: np.ndarray, shape: tuple[int, int]) -> np.ndarray:

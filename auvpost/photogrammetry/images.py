@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 
 from auvpost.errors import read_yaml
+from auvpost.geometry import project_to_camera
 from auvpost.io.records import CameraCalibration, Role
 from auvpost.photogrammetry.config import ReconstructConfig
 from auvpost.photogrammetry.correction import correct, sharpness
@@ -48,17 +49,17 @@ class ImageSet:
 REGION_SPACING = 0.25  # m between the points of a region that a frame must see one of
 
 
-def _in_region(world_from_cam: np.ndarray, cal: CameraCalibration, lo: np.ndarray, hi: np.ndarray, reach: float) -> bool:
-    """Some part of the box is in the image within reach (along the ray): a frame that sees only the object's end
-    still photographs it, and leaving it out would leave that end with fewer views than its middle."""
+def _grid(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(N, 3) points filling the box, REGION_SPACING or closer apart, its corners included."""
     axes = [np.linspace(a, b, max(2, int(np.ceil((b - a) / REGION_SPACING)) + 1)) for a, b in zip(lo, hi)]
-    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-    p = (grid - world_from_cam[:3, 3]) @ world_from_cam[:3, :3]
-    ahead = p[:, 2] > 0
-    u = cal.K[0, 0] * p[ahead, 0] / p[ahead, 2] + cal.K[0, 2]
-    v = cal.K[1, 1] * p[ahead, 1] / p[ahead, 2] + cal.K[1, 2]
-    near = np.linalg.norm(p[ahead], axis=1) <= reach
-    return bool(np.any(near & (u >= 0) & (u < cal.width) & (v >= 0) & (v < cal.height)))
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+def _sees_any(world_from_cam: np.ndarray, cal: CameraCalibration, points: np.ndarray, reach: float) -> bool:
+    """Some of the points is in the image within reach (along the ray): a frame that sees only the object's end
+    still photographs it, and leaving it out would leave that end with fewer views than its middle."""
+    _, dist, z, u, v = project_to_camera(points, world_from_cam, cal.K)
+    return bool(np.any((z > 0) & (dist <= reach) & (u >= 0) & (u < cal.width) & (v >= 0) & (v < cal.height)))
 
 
 def _write(path: Path, img: np.ndarray) -> None:
@@ -91,6 +92,7 @@ def from_dive(log, root: Path, config: ReconstructConfig, *, region: tuple[np.nd
     track = log.nav_track()
     dead_reckoning = log.dead_reckoning_track() if not stereo else None
     names, times, poses, measures, total, outside = [], [], [], [], 0, 0
+    region_points = None if region is None else _grid(region[0] - config.region_margin, region[1] + config.region_margin)
     total_pairs = sum(t.count for t in log.topics() if t.name == log.topic_for(Role.STEREO_LEFT))
     with progress("reading images", total=total_pairs) as advance:
         for frame in log.stereo(start=config.start, stop=config.stop):
@@ -101,8 +103,7 @@ def from_dive(log, root: Path, config: ReconstructConfig, *, region: tuple[np.nd
                 continue
             cams = camera_poses(track, body_from_left, np.array([frame.t]), left)
             pose = cams.world_from_camera(0)
-            if region is not None and not _in_region(pose, left, region[0] - config.region_margin,
-                                                      region[1] + config.region_margin, config.max_depth):
+            if region_points is not None and not _sees_any(pose, left, region_points, config.max_depth):
                 outside += 1
                 continue
             name = f"{len(names):06d}.jpg"
