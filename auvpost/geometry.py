@@ -30,23 +30,6 @@ def matrix_to_quat(m: np.ndarray) -> np.ndarray:
     return q.reshape(m.shape[:-2] + (4,))
 
 
-def slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Spherical interpolation between (N, 4) quaternions at fractions u (N,), shortest arc."""
-    q0 = np.asarray(q0, float)
-    q1 = np.asarray(q1, float).copy()
-    u = np.asarray(u, float)[:, None]
-    dot = np.sum(q0 * q1, axis=1)
-    q1[dot < 0] *= -1
-    dot = np.clip(np.abs(dot), -1.0, 1.0)[:, None]
-    theta = np.arccos(dot)
-    sin_theta = np.sin(theta)
-    small = sin_theta[:, 0] < 1e-9
-    w0 = np.where(small[:, None], 1.0 - u, np.sin((1.0 - u) * theta) / np.where(small[:, None], 1.0, sin_theta))
-    w1 = np.where(small[:, None], u, np.sin(u * theta) / np.where(small[:, None], 1.0, sin_theta))
-    out = w0 * q0 + w1 * q1
-    return out / np.linalg.norm(out, axis=1, keepdims=True)
-
-
 def yaw_of(q: np.ndarray) -> np.ndarray:
     """Heading (rad, ENU: counter-clockwise from east) of (…, 4) body → world quaternions."""
     m = quat_to_matrix(q)

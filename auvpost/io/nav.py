@@ -6,9 +6,10 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from enum import StrEnum
 
+import numba
 import numpy as np
 
-from auvpost.geometry import quat_to_matrix, slerp, transform_matrix
+from auvpost.geometry import quat_to_matrix, transform_matrix
 from auvpost.io.errors import IngestError
 from auvpost.io.records import NavSample
 
@@ -66,32 +67,23 @@ class NavTrack:
 
     def covered(self, t: np.ndarray) -> np.ndarray:
         """True where t lies within the track and not across a gap longer than max_gap."""
-        t = np.asarray(t, float)
-        idx = np.clip(np.searchsorted(self.times, t, side="right"), 1, len(self.times) - 1)
-        inside = (t >= self.times[0]) & (t <= self.times[-1])
-        at_sample = (self.times[idx - 1] == t) | (self.times[idx] == t)
-        return inside & (at_sample | ((self.times[idx] - self.times[idx - 1]) <= self.max_gap))
+        return self.interpolate(t, policy=GapPolicy.SKIP)[2]
 
     def interpolate(self, t: np.ndarray, *, policy: GapPolicy = GapPolicy.ERROR) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Positions (N, 3), orientations (N, 4) and the covered mask (N,) at times t (linear + slerp).
 
         With ``GapPolicy.ERROR`` an uncovered time raises; with ``SKIP`` its row is NaN and its mask False.
         """
-        t = np.atleast_1d(np.asarray(t, float))
-        ok = self.covered(t)
+        t = np.ascontiguousarray(np.atleast_1d(np.asarray(t, float)))
+        as_f8 = np.ascontiguousarray  # one compiled kernel for every caller's arrays
+        pos, quat, ok = _interpolate(as_f8(self.times, float), as_f8(self.positions, float),
+                                     as_f8(self.orientations, float), float(self.max_gap), t)
         if policy is GapPolicy.ERROR and not ok.all():
             bad = float(t[~ok][0])
             raise IngestError(
                 f"no navigation at t={bad:.3f} s (coverage {self.start:.3f}–{self.end:.3f} s, max gap {self.max_gap} s)",
                 hint="raise ingest.max_nav_gap or use gap policy 'skip' to drop such data",
             )
-        idx = np.clip(np.searchsorted(self.times, t, side="right"), 1, len(self.times) - 1)
-        t0, t1 = self.times[idx - 1], self.times[idx]
-        u = np.clip((t - t0) / np.where(t1 > t0, t1 - t0, 1.0), 0.0, 1.0)
-        pos = self.positions[idx - 1] + u[:, None] * (self.positions[idx] - self.positions[idx - 1])
-        quat = slerp(self.orientations[idx - 1], self.orientations[idx], u)
-        pos[~ok] = np.nan
-        quat[~ok] = np.nan
         return pos, quat, ok
 
     def position_sigma(self) -> float:
@@ -99,6 +91,46 @@ class NavTrack:
         var = self.covariances[:, 0, 0] + self.covariances[:, 1, 1]
         var = var[np.isfinite(var)]
         return float(np.sqrt(np.median(var) / 2.0)) if var.size else float("nan")
+
+
+@numba.njit(cache=True, nogil=True)
+def _interpolate(times, positions, orientations, max_gap, t):
+    """(positions, orientations, covered) at times t: linear and shortest-arc slerp between the bracketing samples,
+    NaN where t is outside the track or inside a gap longer than max_gap (a time on a sample is always covered).
+    One pass per time, without the (N, 4) temporaries of a vectorised form."""
+    n = len(t)
+    pos = np.full((n, 3), np.nan)
+    quat = np.full((n, 4), np.nan)
+    ok = np.zeros(n, np.bool_)
+    last = len(times) - 1
+    for k in range(n):
+        i = min(max(np.searchsorted(times, t[k], side="right"), 1), last)
+        t0, t1 = times[i - 1], times[i]
+        inside = times[0] <= t[k] <= times[last]
+        if not inside or (t1 - t0 > max_gap and t[k] != t0 and t[k] != t1):
+            continue
+        ok[k] = True
+        u = min(max((t[k] - t0) / (t1 - t0 if t1 > t0 else 1.0), 0.0), 1.0)
+        for j in range(3):
+            pos[k, j] = positions[i - 1, j] + u * (positions[i, j] - positions[i - 1, j])
+        dot = 0.0
+        for j in range(4):
+            dot += orientations[i - 1, j] * orientations[i, j]
+        sign = -1.0 if dot < 0 else 1.0
+        theta = np.arccos(min(abs(dot), 1.0))
+        sin_theta = np.sin(theta)
+        if sin_theta < 1e-9:
+            w0, w1 = 1.0 - u, u
+        else:
+            w0, w1 = np.sin((1.0 - u) * theta) / sin_theta, np.sin(u * theta) / sin_theta
+        norm = 0.0
+        for j in range(4):
+            quat[k, j] = w0 * orientations[i - 1, j] + w1 * sign * orientations[i, j]
+            norm += quat[k, j] * quat[k, j]
+        norm = np.sqrt(norm)
+        for j in range(4):
+            quat[k, j] /= norm
+    return pos, quat, ok
 
 
 @dataclass

@@ -5,9 +5,10 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
-from auvpost.geometry import quat_to_matrix, transform_matrix
+from auvpost.geometry import transform_matrix
 from auvpost.io.nav import GapPolicy, NavTrack
 from auvpost.io.records import Role, SonarPing
 from auvpost.mapping.config import Aperture, MapConfig
@@ -47,16 +48,37 @@ class PoseSource:
         self.body_from_sensor = body_from_sensor if body_from_sensor is not None else np.eye(4)
         self.static = fixed
 
-    def at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(R_world←sensor (N, 3, 3), sensor origin (N, 3), covered (N,))."""
+    def rays(self, t: np.ndarray, directions: np.ndarray, lengths: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World rays of beams leaving the sensor at times t along sensor-frame unit directions (N, 3) for lengths
+        (N,): (origins (N, 3), ends (N, 3), covered (N,)); rows the navigation does not cover are NaN."""
         if self.static is not None:
-            n = len(t)
-            return np.broadcast_to(self.static[:3, :3], (n, 3, 3)), np.broadcast_to(self.static[:3, 3], (n, 3)), np.ones(n, bool)
+            rot, origin = self.static[:3, :3], self.static[:3, 3]
+            return np.broadcast_to(origin, directions.shape), origin + (directions @ rot.T) * lengths[:, None], np.ones(len(t), bool)
         pos, quat, ok = self.track.interpolate(t, policy=GapPolicy.SKIP)
-        r_wb = quat_to_matrix(np.where(ok[:, None], quat, [0, 0, 0, 1.0]))
         r_bs, t_bs = self.body_from_sensor[:3, :3], self.body_from_sensor[:3, 3]
-        rows = r_wb.reshape(-1, 3)  # one matrix product for all (a stacked matmul per pose is several times slower)
-        return (rows @ r_bs).reshape(-1, 3, 3), pos + (rows @ t_bs).reshape(-1, 3), ok
+        origins, ends = _world_rays(pos, quat, np.ascontiguousarray(t_bs), np.ascontiguousarray(directions @ r_bs.T),
+                                    np.ascontiguousarray(lengths, float))
+        return origins, ends, ok
+
+
+@numba.njit(cache=True, nogil=True)
+def _world_rays(pos, quat, t_bs, body_directions, lengths):
+    """Origins pos + R(q) t_bs and ends origin + R(q) d lengths of body-frame directions d, with R(q) the world ←
+    body rotation of each unit (x, y, z, w) quaternion: one pass, no (N, 3, 3) matrices."""
+    n = len(pos)
+    origins = np.empty((n, 3))
+    ends = np.empty((n, 3))
+    for k in range(n):
+        x, y, z, w = quat[k, 0], quat[k, 1], quat[k, 2], quat[k, 3]
+        m = ((1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)),
+             (2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)),
+             (2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)))
+        for i in range(3):
+            row = m[i]
+            origins[k, i] = pos[k, i] + row[0] * t_bs[0] + row[1] * t_bs[1] + row[2] * t_bs[2]
+            d = row[0] * body_directions[k, 0] + row[1] * body_directions[k, 1] + row[2] * body_directions[k, 2]
+            ends[k, i] = origins[k, i] + d * lengths[k]
+    return origins, ends
 
 
 def across_aperture(ping: SonarPing, elevations: np.ndarray) -> SonarPing:
@@ -113,16 +135,14 @@ def ping_rays(pings: list[SonarPing], poses: PoseSource, config: MapConfig, stat
     stats.beyond_max_range += int(beyond.sum())
     stats.invalid += int((~valid & ~nothing).sum())
     t = (per_beam([p.t for p in placed]) + np.concatenate([p.time_offsets for p in placed]))[use]
-    rot, org, ok = poses.at(t)
+    lengths = np.where(hit, r, np.minimum(limit, max_range))[use]  # a cleared beam: out to where it saw nothing
+    org, ends, ok = poses.rays(t, np.concatenate([p.directions for p in placed])[use], lengths)
     stats.no_navigation += int((~ok).sum())
     sel = np.flatnonzero(use)[ok]
     hit_ok = hit[sel]
     stats.hits += int(hit_ok.sum())
     stats.cleared += int((~hit_ok).sum())
-    dist = np.where(hit_ok, r[sel], np.minimum(limit[sel], max_range[sel]))
-    d = np.concatenate([p.directions for p in placed])[sel]
-    org = org[ok]
-    ends = org + np.einsum("nij,nj->ni", rot[ok], d) * dist[:, None]
+    org, ends = org[ok], ends[ok]
     ping_of = np.repeat(np.arange(len(placed)), counts)[sel]
     starts = np.concatenate([[0], np.cumsum(np.bincount(ping_of, minlength=len(placed)))])
     return RayBatch(org, ends, hit_ok, starts)
