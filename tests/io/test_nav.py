@@ -47,3 +47,31 @@ def test_slerp_stays_on_the_arc(u, a, b):
     got = yaw_of(quat)[0]
     assert np.angle(np.exp(1j * (got - expected))) == pytest.approx(0.0, abs=1e-9)
     np.testing.assert_allclose(quat_to_matrix(quat[0])[2], [0, 0, 1], atol=1e-12)
+
+
+def test_a_gap_longer_than_max_gap_is_not_bridged_but_its_samples_are_covered():
+    track = _track([0.0, 10.0, 20.0, 30.0], [0.0, 0.5, 3.0, 3.5], max_gap=1.0)
+    t = np.array([0.25, 0.5, 1.0, 2.9, 3.0, 3.25])
+    pos, quat, ok = track.interpolate(t, policy=GapPolicy.SKIP)
+    assert ok.tolist() == [True, True, False, False, True, True]
+    np.testing.assert_allclose(pos[ok][:, 0], 2.0 * t[ok])  # x = 2 t at every covered time
+    assert np.isnan(quat[~ok]).all()
+    assert track.covered(t).tolist() == ok.tolist()
+
+
+def test_general_rotations_match_scipys_slerp():
+    """Any attitudes (roll, pitch and yaw), consecutive samples written in either quaternion sign, at random
+    times: the same rotations as scipy's Slerp, an independent implementation."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    rng = np.random.default_rng(3)
+    times = np.cumsum(rng.uniform(0.05, 0.2, 40))
+    rotations = Rotation.from_rotvec(np.cumsum(rng.normal(0.0, 0.2, (40, 3)), axis=0))
+    quats = rotations.as_quat() * rng.choice([-1.0, 1.0], (40, 1))  # q and -q are one rotation
+    track = NavTrack(times, rng.normal(size=(40, 3)), quats, np.full((40, 6, 6), np.nan), max_gap=1.0)
+    t = rng.uniform(times[0], times[-1], 500)
+    _, quat, ok = track.interpolate(t)
+    assert ok.all()
+    expected = Slerp(times, rotations)(t)
+    angle = (Rotation.from_quat(quat) * expected.inv()).magnitude()
+    assert angle.max() < 1e-9
