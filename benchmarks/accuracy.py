@@ -133,8 +133,8 @@ def write_doc(rows: list[dict]) -> None:
              "Written by `make accuracy` (`.venv/bin/python benchmarks/accuracy.py`): each dive differs from the bundled",
              "sample (manifold, seed 7, 640 × 480 rig with a 0.2 m baseline, photo passes 3 m above the top) as its row",
              "says; where a default was tuned or checked on this set, docs/config.md says so. Each is simulated, then",
-             "`auvpost map`, `auvpost reference` and",
-             "`auvpost reconstruct --object detected` run on it with the defaults, scored against the simulator's truth.",
+             "`auvpost map`, `auvpost reference` and `auvpost reconstruct --object detected` run on it with the defaults,",
+             "scored against the simulator's truth.",
              "", "| dive | differs from the sample | detection error (m, worst object) | frames with 4 CPs in view: referenced | "
              "wrong identifications | median error / σ | F@1 / 2 / 5 cm | scale error | seconds | bars missed |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]

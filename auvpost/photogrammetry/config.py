@@ -102,9 +102,10 @@ class ReconstructConfig:
     # (tuned on the held-out mono dive: 1.5 left out the pairs 1.2 m apart, F@2cm 0.58 against 0.63; the rig's
     # sample window is the same either way)
     motion_gate: float = 4.0  # two depth estimates of a pixel agree within this × the σ of their difference:
-    # 3 × the RMS of SGBM's disparity errors, which is 4/3 of their robust σ (held-out manifold_31 against the true
-    # depth: robust σ 0.26-0.30 px, RMS within 2 px 0.35-0.44 px). F@2cm 3 → 4: manifold_31 0.790 → 0.792, murky_34
-    # 0.752 → 0.754, mono seed 5 0.658 → 0.667, the sample 0.8110 → 0.8115 (5: 0.788 and 0.753)
+    # 3 × the RMS of SGBM's disparity errors, that RMS being about 4/3 of their robust σ (held-out manifold_31
+    # against the true depth: robust σ 0.26-0.30 px, RMS within 2 px 0.35-0.44 px). F@2cm 3 → 4 σ, the dense step
+    # replayed on saved inputs: manifold_31 0.790 → 0.792, murky_34 0.752 → 0.754, mono seed 5 0.658 → 0.667, the
+    # sample 0.8110 → 0.8115 (5 σ: 0.788 and 0.753); whole runs in docs/accuracy.md, within their spread at 2 cm
     sgbm_sigma_disparity: float = 0.3  # px, robust σ of SGBM's disparity (1.4826 × MAD; the sample's images, and
     # 0.26-0.30 px on held-out manifold_31): it weighs the estimates and sets the gate's σ
     target_triangles: int = 150000  # decimation
