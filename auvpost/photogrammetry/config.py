@@ -71,8 +71,9 @@ class ReconstructConfig:
     # still sees it (the fused surface is rough by 1–3 cm at 4–5 m, and would otherwise hide its own far vertices)
     voxel: float = 0.02  # m, TSDF voxel edge
     tsdf_truncation: float = 5.0  # voxels: the TSDF band each side of a depth (wider bands merge thin parts)
-    tsdf_weight_threshold: float = 3.0  # depth observations a surface needs to be meshed, for a rig that fuses two
-    # maps per frame (left and right); a single camera's one map per frame, confirmed by two views, needs half
+    tsdf_min_estimates: int = 2  # independent depth estimates a surface needs to be meshed. A rig's frame gives one
+    # (its left and right maps share the pair's matching), so a surface needs two frames' maps; a single camera's
+    # map is kept only where two views agree, so one frame's map already holds two
     right_depth: bool = True  # fuse the right image's depth map too (sees past the left one's occlusions)
     min_depth: float = 1.45  # m: the nearest surface the stereo matching searches (tuned, sample dive alone); the
     # rig's SGBM searches f·b / min_depth disparities, rounded up to 16 (64 on the sample's 640 × 480, 0.2 m rig;
@@ -114,7 +115,7 @@ class ReconstructConfig:
 
     def __post_init__(self) -> None:
         check_options(self, positive=("region_margin", "clahe_clip", "sift_max_features", "sift_upsample_below", "sequential_overlap", "spatial_max_distance", "view_neighbors",
-                                       "prior_sigma", "max_depth", "voxel", "tsdf_truncation", "tsdf_weight_threshold",
+                                       "prior_sigma", "max_depth", "voxel", "tsdf_truncation", "tsdf_min_estimates",
                                        "min_depth", "sgbm_block", "motion_gate", "sgbm_sigma_disparity",
                                        "target_triangles", "texture_size"),
                       non_negative=("start", "stop", "blur_ratio", "empty_std", "spatial_neighbors", "depth_margin",

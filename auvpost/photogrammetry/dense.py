@@ -23,6 +23,7 @@ from auvpost.progress import progress
 from auvpost.vision.stereo import Rectifier
 
 MIN_DEPTH_PIXELS = 2000  # fewer valid depths: the pair adds nothing
+CHECKED_AGREE = 2  # a single camera's depth is kept where this many estimates agree (geometric consistency)
 NEAR_MARGIN = 0.8  # motion stereo searches down to this × the nearest depth of the reference station (the rig's, or
 # its SfM points')
 
@@ -349,7 +350,7 @@ class FrameDepths:
                         estimates.append((fine, float(np.linalg.norm(world_from_view[:3, 3] - pose[:3, 3]))))
         if not estimates:
             return []
-        depth = combine_depths(estimates, focal, config, min_agree=1 if rig else 2)
+        depth = combine_depths(estimates, focal, config, min_agree=1 if rig else CHECKED_AGREE)
         others = [(_agreeing_left_depth(d, depth, focal, self.rect.baseline, config), img, rect_from_view)
                   for d, img, rect_from_view in others] if len(estimates) > 1 else others
         return [(depth, images_i[0], pose)] + [(d, image, pose @ rect_from_view) for d, image, rect_from_view in others]
@@ -396,8 +397,11 @@ def fuse(images: ImageSet, sparse: SparseModel, config: ReconstructConfig, world
                       trunc_voxel_multiplier=trunc)
 
     depths.each(lambda _, views: [integrate(*view) for view in views], "dense depth and fusion")
+    # the frames a surface needs, each fusing one map (a rig's right one too) whose pixels rest on one estimate (a
+    # rig's) or on CHECKED_AGREE agreeing ones (a single camera's)
+    frames = -(-config.tsdf_min_estimates // (1 if depths.rig else CHECKED_AGREE))
     maps_per_frame = 2 if depths.rig and config.right_depth else 1
-    threshold = config.tsdf_weight_threshold * maps_per_frame / 2
+    threshold = frames * maps_per_frame - 0.5  # Open3D meshes the voxels whose weight (maps fused) exceeds it
     if vbg.hashmap().size() == 0:
         raise ReconstructionError("no depth map could be fused", hint="check the images' overlap and calibration")
     mesh = canonical_order(vbg.extract_triangle_mesh(weight_threshold=threshold).to_legacy())
