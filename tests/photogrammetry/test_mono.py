@@ -52,8 +52,9 @@ def test_a_mono_dive_is_metric_from_the_navigation(mono_dive, window, tmp_path):
     assert not m["stereo"] and m["metric_scale"] and m["registered_share"] >= 0.95
     assert m["scale_reference"] == "truth" and m["scale_error"] < 0.01, m["scale_error"]
     # the vertical faces, seen at grazing angles by one forward-moving camera, are where the model is incomplete:
-    # 0.63 here (the goal is 0.7; the same dive with the stereo rig makes 0.75)
-    assert m["fscore"]["0.02"] >= 0.55 and m["accuracy_median_m"] < 0.01, m["fscore"]
+    # 0.69 here (the goal is 0.7; the same dive with the stereo rig makes 0.75), and above 0.66 only since a
+    # single camera's checked depth needs one frame's map in the TSDF, not two (tsdf_min_estimates)
+    assert m["fscore"]["0.02"] >= 0.66 and m["accuracy_median_m"] < 0.01, m["fscore"]
 
 
 def test_a_folder_of_one_cameras_images_gets_a_dense_model(mono_dive, window, tmp_path):
