@@ -401,7 +401,8 @@ def fuse(images: ImageSet, sparse: SparseModel, config: ReconstructConfig, world
     # rig's) or on CHECKED_AGREE agreeing ones (a single camera's)
     frames = -(-config.tsdf_min_estimates // (1 if depths.rig else CHECKED_AGREE))
     maps_per_frame = 2 if depths.rig and config.right_depth else 1
-    threshold = frames * maps_per_frame - 0.5  # Open3D meshes the voxels whose weight (maps fused) exceeds it
+    # Open3D meshes the voxels whose weight (maps fused) exceeds the threshold: half a map under the count needed
+    threshold = frames * maps_per_frame - 0.5
     if vbg.hashmap().size() == 0:
         raise ReconstructionError("no depth map could be fused", hint="check the images' overlap and calibration")
     mesh = canonical_order(vbg.extract_triangle_mesh(weight_threshold=threshold).to_legacy())
