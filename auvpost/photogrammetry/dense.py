@@ -316,6 +316,7 @@ class FrameDepths:
         self.motion = MotionDepth(self.K, self.cal.width, self.cal.height,
                                   config if rig else replace(config, sgbm_uniqueness=config.sgbm_uniqueness_checked))
         self.median = [float(np.median(d)) if len(d) else config.max_depth for d in self.depths]
+        self.min_agree = 1 if rig else CHECKED_AGREE  # the estimates each pixel of a frame's maps rests on at least
         count = config.dense_neighbors if rig else 2 * config.dense_neighbors  # as many depth estimates per view
         self.neighbours = choose_neighbours(sparse, self.names, self.stations, self.median, self.motion, count) \
             if config.motion_stereo or not rig else [[]] * len(self.names)
@@ -350,7 +351,7 @@ class FrameDepths:
                         estimates.append((fine, float(np.linalg.norm(world_from_view[:3, 3] - pose[:3, 3]))))
         if not estimates:
             return []
-        depth = combine_depths(estimates, focal, config, min_agree=1 if rig else CHECKED_AGREE)
+        depth = combine_depths(estimates, focal, config, min_agree=self.min_agree)
         others = [(_agreeing_left_depth(d, depth, focal, self.rect.baseline, config), img, rect_from_view)
                   for d, img, rect_from_view in others] if len(estimates) > 1 else others
         return [(depth, images_i[0], pose)] + [(d, image, pose @ rect_from_view) for d, image, rect_from_view in others]
@@ -397,9 +398,8 @@ def fuse(images: ImageSet, sparse: SparseModel, config: ReconstructConfig, world
                       trunc_voxel_multiplier=trunc)
 
     depths.each(lambda _, views: [integrate(*view) for view in views], "dense depth and fusion")
-    # the frames a surface needs, each fusing one map (a rig's right one too) whose pixels rest on one estimate (a
-    # rig's) or on CHECKED_AGREE agreeing ones (a single camera's)
-    frames = -(-config.tsdf_min_estimates // (1 if depths.rig else CHECKED_AGREE))
+    # the frames a surface needs, each fusing one map (a rig's right one too) whose pixels rest on min_agree estimates
+    frames = -(-config.tsdf_min_estimates // depths.min_agree)
     maps_per_frame = 2 if depths.rig and config.right_depth else 1
     # Open3D meshes the voxels whose weight (maps fused) exceeds the threshold: half a map under the count needed
     threshold = frames * maps_per_frame - 0.5
